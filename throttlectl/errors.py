@@ -45,6 +45,12 @@ class ControllerFileError(InputFileError):
     """A controller or filter definition is invalid."""
 
 
+class LogFileError(InputFileError):
+    """A measured log (CSV or MDF4) or its channel map is unusable: ``field`` names the channel
+    (``channels.engine_speed`` in a map, or the log's own channel name) and ``reason`` what is
+    wrong with it."""
+
+
 DESIGN_SOURCE = "<filter design>"
 """``source`` of the :class:`ControllerFileError` raised by design functions called directly
 (filters, shapers, observer, MPC settings): they know the parameter, not the file. The

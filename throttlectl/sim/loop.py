@@ -219,7 +219,7 @@ def _simulate(plant, strategy, manoeuvre, settings):
     sim_plant.prepare(dt, substeps)
     x0, torque0 = sim_plant.steady_state(omega0)
     cruise = limits.pedal_for(torque0)
-    program = PedalProgram(manoeuvre, cruise)
+    program = PedalProgram(manoeuvre, cruise, limits)
     torque_path = simulated_torque_path(linear, settings, omega0)
     actuator = TorqueActuator(torque_path, limits, dt, substeps, n_ecu, torque0,
                               getattr(strategy, "name", type(strategy).__name__))

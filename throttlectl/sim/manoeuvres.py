@@ -5,6 +5,10 @@ Example 31.1 tip-in lasts "until 2,000 rpm are reached", an event, not a fixed t
 position in [0, 1] maps linearly to the torque demand between the engine braking torque ``M_f``
 (pedal released) and ``M_max`` (floored); ``"cruise"`` is the position whose demand equals the
 road load of the initial steady motion.
+
+A measured pedal trace (or torque request) replays as a manoeuvre too: ``"log:FILE"``
+(:mod:`throttlectl.sim.log_manoeuvre`); its :attr:`Manoeuvre.replay` drives the pedal and its
+phases carry only the events detected in the trace.
 """
 
 from __future__ import annotations
@@ -24,8 +28,9 @@ class Phase:
 
     Attributes
     ----------
-    pedal : float or "cruise"
-        Pedal position at the end of the phase [0..1] (``"cruise"``: the initial steady demand).
+    pedal : float or "cruise" or "log"
+        Pedal position at the end of the phase [0..1] (``"cruise"``: the initial steady demand;
+        ``"log"``: a phase of a replayed log, whose trace gives the pedal).
     ramp_s : float
         Time to move from the previous position to ``pedal`` [s]; 0 is a step.
     duration_s : float or None
@@ -56,6 +61,11 @@ class Manoeuvre:
     duration_s : float
         Length of the simulated record [s].
     description : str
+    parameters : dict
+        The parameters it was made with (recorded in the results' metadata).
+    replay : PedalTrace or None
+        A logged pedal or torque request replayed instead of the phases' pedal program
+        (:class:`throttlectl.sim.log_manoeuvre.PedalTrace`); the phases then only mark the events.
     """
 
     name: str
@@ -63,6 +73,7 @@ class Manoeuvre:
     duration_s: float
     description: str = ""
     parameters: dict = field(default_factory=dict)
+    replay: object | None = field(default=None, compare=False, repr=False)
 
 
 PRE_ROLL_S = 0.2
@@ -153,15 +164,24 @@ MANOEUVRES = {
 
 
 def get_manoeuvre(name: str | Manoeuvre, **parameters) -> Manoeuvre:
-    """A manoeuvre by name (see :data:`MANOEUVRES`), with optional parameters."""
+    """A manoeuvre by name (see :data:`MANOEUVRES`), with optional parameters, or a log
+    replayed: ``"log:FILE"`` (:func:`throttlectl.sim.log_manoeuvre.manoeuvre_from_reference`)."""
     if isinstance(name, Manoeuvre):
         return name
+    from throttlectl.sim.log_manoeuvre import is_log_reference, manoeuvre_from_reference
+
+    if is_log_reference(name):
+        if parameters:
+            raise SimulationError(f"manoeuvre {name!r} takes no parameters, found "
+                                  f"{', '.join(parameters)}")
+        return manoeuvre_from_reference(name)
     if name not in MANOEUVRES:
         import difflib
 
         close = difflib.get_close_matches(name, MANOEUVRES, n=2)
         hint = f"; did you mean {', '.join(close)}?" if close else ""
-        raise SimulationError(f"unknown manoeuvre {name!r}{hint} (known: {', '.join(MANOEUVRES)})")
+        raise SimulationError(f"unknown manoeuvre {name!r}{hint} (known: {', '.join(MANOEUVRES)}, "
+                              "or log:FILE)")
     try:
         return MANOEUVRES[name](**parameters)
     except TypeError as exc:
@@ -184,14 +204,19 @@ class PedalProgram:
     manoeuvre : Manoeuvre
     cruise_pedal : float
         The pedal position of the initial steady demand.
+    limits : TorqueLimits, optional
+        The engine's torque range: a replayed torque request becomes the pedal position that
+        demands it (clipped to [0, 1]); needed only for such a manoeuvre.
     """
 
-    def __init__(self, manoeuvre: Manoeuvre, cruise_pedal: float):
+    def __init__(self, manoeuvre: Manoeuvre, cruise_pedal: float, limits=None):
+        self.replay = manoeuvre.replay
+        self.limits = limits
         self.phases = manoeuvre.phases
         self.cruise = cruise_pedal
         self.index = 0
         self.phase_start = 0.0
-        self.start_pedal = self._level(self.phases[0].pedal)
+        self.start_pedal = 0.0 if self.replay is not None else self._level(self.phases[0].pedal)
         self.start_rpm: float | None = None
         self.events: dict[str, float] = {}
         self._announce(0.0)
@@ -206,6 +231,8 @@ class PedalProgram:
 
     def pedal(self, t: float, engine_speed_radps: float) -> float:
         """Pedal position at time ``t`` [s], advancing phases whose end condition is met."""
+        if self.replay is not None:
+            return self._replayed(t)
         rpm = engine_speed_radps / RPM
         while True:
             ph = self.phases[self.index]
@@ -230,3 +257,18 @@ class PedalProgram:
             return target
         frac = min(1.0, max(0.0, (t - self.phase_start) / ph.ramp_s))
         return self.start_pedal + frac * (target - self.start_pedal)
+
+    def _replayed(self, t: float) -> float:
+        """A logged trace's pedal at ``t``; its events announced at the first sample on or after
+        their time."""
+        trace = self.replay
+        for label, at in trace.events.items():
+            if label not in self.events and t >= at - 1e-9:
+                self.events[label] = t
+        value = trace.at(t)
+        if trace.kind == "pedal":
+            return value
+        if self.limits is None:
+            raise SimulationError("replaying a torque request needs the engine's torque limits")
+        b, m = self.limits.braking, self.limits.maximum
+        return min(1.0, max(0.0, (value - b) / (m - b)))
