@@ -125,7 +125,7 @@ class _MdfLog(RawLog):
         except Exception as exc:  # asammdf raises many kinds for a broken file
             raise LogFileError(path, "", f"not a readable MDF4 file: {exc}") from None
         names = [n for n in self._mdf.channels_db if not n.startswith("time")]
-        super().__init__(path, "mdf4", str(self._mdf.header.comment or ""), sorted(names))
+        super().__init__(path, "mdf4", _comment_text(self._mdf.header.comment), sorted(names))
 
     def channel(self, name, field, time_column=None, time_factor=1.0):
         occurrences = self._mdf.channels_db.get(name)
@@ -143,3 +143,17 @@ class _MdfLog(RawLog):
         return RawChannel(name, np.asarray(sig.timestamps, dtype=float),
                           values.astype(float), str(sig.unit or "").strip(),
                           f"master of {name!r}")
+
+
+def _comment_text(comment) -> str:
+    """The text of an MDF4 comment (plain, or the ``<TX>`` of an XML ``<HDcomment>``)."""
+    text = str(comment or "")
+    if text.lstrip().startswith("<"):
+        import xml.etree.ElementTree as ET
+
+        try:
+            tx = ET.fromstring(text).find(".//TX")
+        except ET.ParseError:
+            return text
+        return tx.text or "" if tx is not None else text
+    return text
