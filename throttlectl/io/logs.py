@@ -212,6 +212,8 @@ def _checked(ch: RawChannel, spec: ChannelSpec, cmap: ChannelMap, source: str, f
         factor = 1.0
     else:
         unit = spec.unit
+        if unit is None and spec.quantity == "gear" and not ch.unit:
+            unit = "-"  # a gear has no unit to state
         if unit is None:
             if not ch.unit:
                 raise LogFileError(source, f"{fld}.unit", f"{where}: no unit in the map and "
