@@ -361,3 +361,15 @@ def test_the_generator_script_writes_matching_csv_and_mdf4(tmp_path):
                     str(again), "--name", "short", "--duration", "1.0", "--rate-hz", "100",
                     "--manoeuvre", "tip_in"], check=True, capture_output=True, timeout=300)
     assert (again / "short.csv").read_text() == (tmp_path / "short.csv").read_text()
+
+
+def test_cli_log_summary(capsys):
+    import json
+
+    assert main(["log", "synthetic_ex31_1", "--plant", "genta_ex31_1_nonlinear", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    raw = raw_csv(EXAMPLE_CSV)
+    assert summary["gears"] == [2] and summary["sample_step_s"] == 0.005
+    assert summary["channels"]["engine_speed_rpm"]["max"] == raw["EngSpd"][:997].max()
+    assert summary["events"]["tip_in"] == pytest.approx(0.2)
+    assert summary["metadata"]["header"].startswith("SYNTHETIC LOG")

@@ -91,20 +91,32 @@ def is_log_reference(name) -> bool:
     return isinstance(name, str) and name.startswith(PREFIX)
 
 
+def replayed_channel(log) -> tuple[str, float]:
+    """The channel of a :class:`~throttlectl.io.logs.VehicleLog` a replay drives (``pedal``, else
+    ``torque_demand_Nm``) and its full scale for the event rule."""
+    if "pedal" in log.channels:
+        return "pedal", 1.0
+    if "torque_demand_Nm" in log.channels:
+        return "torque_demand_Nm", float(np.ptp(log.channels["torque_demand_Nm"]))
+    raise LogFileError(log.source, "channels.pedal" if log.metadata["map"] else "pedal",
+                       "the log has neither a pedal nor a torque_demand channel to replay")
+
+
+def trace_events(log) -> dict[str, float]:
+    """The events a replay of ``log`` detects (none if it has nothing to replay)."""
+    if "pedal" not in log.channels and "torque_demand_Nm" not in log.channels:
+        return {}
+    kind, scale = replayed_channel(log)
+    return detect_events(log.t_s, log.channels[kind], scale)
+
+
 def log_manoeuvre(path: str | Path, channel_map: str | Path | None = None):
     """The manoeuvre replaying a log's pedal (or torque request); see the module docstring."""
     from throttlectl.io.logs import read_log
     from throttlectl.sim.manoeuvres import Manoeuvre, Phase
 
     log = read_log(path, channel_map)
-    if "pedal" in log.channels:
-        kind, scale = "pedal", 1.0
-    elif "torque_demand_Nm" in log.channels:
-        kind = "torque_demand_Nm"
-        scale = float(np.ptp(log.channels[kind]))
-    else:
-        raise LogFileError(path, "channels.pedal" if log.metadata["map"] else "pedal",
-                           "the log has neither a pedal nor a torque_demand channel to replay")
+    kind, scale = replayed_channel(log)
     values = log.channels[kind]
     events = detect_events(log.t_s, values, scale)
     trace = PedalTrace(log.t_s, values, kind, events)
