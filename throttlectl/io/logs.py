@@ -115,7 +115,7 @@ def read_log(path: str | Path, channel_map: str | Path | ChannelMap | None = Non
         ``.mf4``/``.mdf``: MDF4 (asammdf); otherwise CSV.
     channel_map : path, ChannelMap or None
         None: the file's columns carry throttlectl's own names (:data:`OWN_NAMES`, time ``t_s``).
-    plant : str, Path or PlantSpec, optional
+    plant : str, Path, PlantSpec or Plant, optional
         Check the gear channel against the plant's gear ratios and add ``wheel_speed_rpm``.
     """
     raw = open_log(path)
@@ -269,9 +269,11 @@ def _resample(ch: RawChannel, spec: ChannelSpec, t: np.ndarray, step: float,
 
 
 def _with_plant(log: VehicleLog, plant, cmap: ChannelMap) -> None:
-    from throttlectl.studies.pipeline import plant_spec
+    from throttlectl.plant.spec import PlantSpec, load_plant_spec
 
-    spec = plant_spec(plant)
+    spec = plant if isinstance(plant, PlantSpec) else getattr(plant, "spec", None)
+    if not isinstance(spec, PlantSpec):
+        spec = load_plant_spec(plant)
     ratios, final = spec.gearbox_ratios, spec.final_drive_ratio or 1.0
     wheel = log.channels.get("wheel_speed_at_wheel_rpm")
     gear = log.gear
