@@ -52,7 +52,10 @@ class PlantPoint:
     design : Plant
         The linear plant strategies are designed on (``simulated`` itself when it is linear).
     first_mode : Mode or None
-        The design plant's first torsional mode.
+        The mode notches and shapers are designed on: the design plant's
+        :attr:`~throttlectl.plant.modes.ModalAnalysis.shuffle_mode` (the oscillatory mode with the
+        largest resonant peak in engine torque -> vehicle acceleration; on Example 31.1 the
+        chapter's first mode).
     """
 
     spec: Any
@@ -100,7 +103,7 @@ def plant_point(plant, gear: int | None = None, engine_speed_rpm: float | None =
     simulated = design if linear and isinstance(design, Plant) else plant
     modes = getattr(design, "modes", None)
     return PlantPoint(getattr(design, "spec", None), simulated, design,
-                      modes().first_mode if callable(modes) else None)
+                      modes().shuffle_mode if callable(modes) else None)
 
 
 def plant_spec(plant):
@@ -251,7 +254,9 @@ def _build(spec, gear, engine_speed_rpm, linear: bool) -> PlantPoint:
         design = simulated.plant
     else:
         simulated = design = build_plant(spec, gear=gear, engine_speed_rpm=engine_speed_rpm)
-    return PlantPoint(spec, simulated, design, design.modes().first_mode)
+    # The design mode is the one that dominates the torque -> acceleration transfer (largest
+    # resonant peak), not merely the lowest in frequency.
+    return PlantPoint(spec, simulated, design, design.modes().shuffle_mode)
 
 
 def _memoised(key: tuple, owner, build):
