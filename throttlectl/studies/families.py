@@ -6,14 +6,27 @@ definition; :class:`DesignEvaluator` runs that definition as a
 and keeps every evaluated :class:`TuningPoint`. Used by :mod:`throttlectl.studies.tuning` (a
 constrained optimum) and :mod:`throttlectl.studies.pareto` (fronts).
 
-* ``lowpass1`` - ``cutoff_hz`` [Hz], first-order low-pass cutoff; 0.2 .. 20 Hz, log scan.
-* ``butterworth`` - ``cutoff_hz`` [Hz]; ``order`` fixed (option, default 2); 0.2 .. 20 Hz, log.
+The default search interval of each family is derived from the plant's design mode
+(:meth:`Family.bounds`; ``f_n``, ``zeta`` its natural frequency and damping ratio, ``f_N`` the
+Nyquist frequency of the ECU sample time):
+
+* ``lowpass1`` - ``cutoff_hz`` [Hz], first-order low-pass cutoff; ``min(0.2, f_n / 10)`` ..
+  ``max(20, 3 f_n)`` Hz, at most ``0.9 f_N``; log scan.
+* ``butterworth`` - ``cutoff_hz`` [Hz]; ``order`` fixed (option, default 2); bounds as lowpass1.
 * ``notch`` - ``pole_damping`` [-], the width zeta_p; centre and zero damping from the mode
-  (zeros on the mode's poles); 0.05 .. 3, log.
+  (zeros on the mode's poles); ``max(0.05, zeta / 0.95)`` .. 3, log. The notch's depth at its
+  centre is ``zeta / zeta_p``: its poles must be more damped than its zeros, and a notch less
+  than 5 % deep is no filter at all.
 * ``zv``, ``zvd``, ``ei`` - ``frequency_scale`` [-], design frequency / the mode's natural
-  frequency, damping from the mode (``ei``: option ``vtol``, default 0.05); 0.7 .. 1.3, linear.
+  frequency, damping from the mode (``ei``: option ``vtol``, default 0.05); 0.7 .. 1.3, the top
+  at most ``0.9 f_N / f_n`` (the design frequency below the Nyquist frequency); linear.
 * ``ei_vtol`` - ``vtol`` [-], the EI shaper's tolerable residual vibration, designed on the
   mode; 0.01 .. 0.2, log.
+
+On Example 31.1 (5.67 Hz, zeta 0.047, 10 ms ECU) these are 0.2 .. 20 Hz, 0.05 .. 3 and 0.7 ..
+1.3. Bounds given by the user are kept, and checked against the plant the same way
+(:func:`check_bounds`): a notch width at or below the mode's damping, or a shaper frequency
+above the Nyquist frequency, is an error naming the family, the bound and the mode.
 """
 
 from __future__ import annotations
@@ -36,6 +49,12 @@ COMFORT_KEYS = ("p2p_seat_accel_mps2", "iso_wd_rms_mps2", "p2p_seat_accel_tip_ou
 """Score keys accepted as the comfort measure (lower is better)."""
 DEFAULT_COMFORT = "p2p_seat_accel_mps2"
 
+NOTCH_MAX_DEPTH = 0.95
+"""Shallowest notch searched: centre gain ``zeta / zeta_p`` at most this (pole damping at least
+``zeta / 0.95``)."""
+NYQUIST_FRACTION = 0.9
+"""Highest design or cutoff frequency searched, as a fraction of the Nyquist frequency."""
+
 
 @dataclass(frozen=True)
 class Family:
@@ -50,8 +69,9 @@ class Family:
     parameter : str
         Name of the tuned parameter.
     unit : str
-    bounds : (float, float)
-        Default search interval.
+    base_bounds : (float, float)
+        Search interval before the plant is known (:meth:`bounds` derives the default from the
+        design mode).
     log : bool
         Scan and refine in the logarithm of the parameter.
     options : dict
@@ -64,11 +84,69 @@ class Family:
     type: str
     parameter: str
     unit: str
-    bounds: tuple[float, float]
+    base_bounds: tuple[float, float]
     log: bool
     options: Mapping[str, Any] = field(default_factory=dict)
     needs_mode: bool = True
     description: str = ""
+
+    def bounds(self, mode: Any = None, options: Mapping[str, Any] | None = None
+               ) -> tuple[float, float]:
+        """The default search interval on a plant whose design mode is ``mode`` (see the module
+        docstring); :attr:`base_bounds` if ``mode`` is None.
+
+        Parameters
+        ----------
+        mode : Mode or None
+            The design mode (``natural_frequency_hz`` [Hz], ``damping_ratio`` [-]).
+        options : dict, optional
+            The family's options; ``sample_time_s`` [s] sets the Nyquist frequency (default
+            :data:`throttlectl.strategies.filters.DEFAULT_SAMPLE_TIME_S`).
+        """
+        lo, hi = self.base_bounds
+        if mode is None:
+            return lo, hi
+        f_n, zeta = float(mode.natural_frequency_hz), float(mode.damping_ratio)
+        f_top = NYQUIST_FRACTION * _nyquist_hz(options)
+        if self.type in ("lowpass1", "butterworth"):
+            lo, hi = min(lo, f_n / 10.0), max(hi, 3.0 * f_n)
+            hi = min(hi, f_top)
+            lo = min(lo, hi / 100.0)
+        elif self.type == "notch":
+            lo = max(lo, zeta / NOTCH_MAX_DEPTH)
+            hi = max(hi, 2.0 * lo)
+        elif self.parameter == "frequency_scale":
+            hi = min(hi, f_top / f_n)
+            if hi <= lo:
+                raise SimulationError(
+                    f"family {self.name!r}: the design mode ({f_n:.4g} Hz) lies within "
+                    f"{lo:g}x of the Nyquist frequency {f_top / NYQUIST_FRACTION:.4g} Hz of the "
+                    "ECU sample time; choose a shorter sample_time_s")
+        return lo, hi
+
+    def check_bounds(self, bounds: tuple[float, float], mode: Any,
+                     options: Mapping[str, Any] | None = None) -> None:
+        """Raise a :class:`SimulationError` if user-given ``bounds`` contradict the plant: a
+        notch width at or below the design mode's damping ratio (the notch would amplify), a
+        shaper design frequency at or above the Nyquist frequency."""
+        if mode is None:
+            return
+        lo, hi = bounds
+        f_n, zeta = float(mode.natural_frequency_hz), float(mode.damping_ratio)
+        where = f"the {f_n:.4g} Hz design mode"
+        if self.type == "notch" and lo <= zeta:
+            raise SimulationError(
+                f"family {self.name!r}: pole_damping bounds ({lo:g}, {hi:g}) must lie above "
+                f"the damping ratio {zeta:.6g} of {where} (the notch's zeros sit on its poles; "
+                f"a pole damping at or below it is no notch); the default here is "
+                f"({self.bounds(mode, options)[0]:.4g}, {self.bounds(mode, options)[1]:.4g})")
+        if self.parameter == "frequency_scale":
+            f_nyq = _nyquist_hz(options)
+            if hi * f_n >= f_nyq:
+                raise SimulationError(
+                    f"family {self.name!r}: frequency_scale bound {hi:g} puts the design "
+                    f"frequency {hi * f_n:.4g} Hz of {where} at or above the Nyquist frequency "
+                    f"{f_nyq:.4g} Hz of the ECU sample time")
 
     def table(self, value: float, first_mode: Any, options: Mapping[str, Any]) -> dict:
         """The controller definition (for :func:`~throttlectl.strategies.controller_file.load_controller_dict`)
@@ -115,6 +193,13 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
 COMMON_OPTIONS = ("sample_time_s",)
 
 
+def _nyquist_hz(options: Mapping[str, Any] | None) -> float:
+    from throttlectl.strategies.filters import DEFAULT_SAMPLE_TIME_S
+
+    ts = (options or {}).get("sample_time_s")
+    return 0.5 / float(DEFAULT_SAMPLE_TIME_S if ts is None else ts)
+
+
 def get_family(name: str) -> Family:
     """A family by name, or a :class:`SimulationError` listing the known ones."""
     if isinstance(name, Family):
@@ -139,8 +224,14 @@ def check_options(family: Family, options: Mapping[str, Any] | None) -> dict:
     return options
 
 
-def check_bounds(family: Family, bounds) -> tuple[float, float]:
-    lo, hi = family.bounds if bounds is None else bounds
+def check_bounds(family: Family, bounds, mode: Any = None,
+                 options: Mapping[str, Any] | None = None) -> tuple[float, float]:
+    """The search interval: the family's default on the plant whose design mode is ``mode``
+    (:meth:`Family.bounds`) if ``bounds`` is None, else ``bounds`` checked (two numbers,
+    ``0 < low < high``, and consistent with the plant: :meth:`Family.check_bounds`)."""
+    if bounds is None:
+        return family.bounds(mode, options)
+    lo, hi = bounds
     try:
         lo, hi = float(lo), float(hi)
     except (TypeError, ValueError):
@@ -149,6 +240,7 @@ def check_bounds(family: Family, bounds) -> tuple[float, float]:
     if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
         raise SimulationError(f"family {family.name!r}: {family.parameter} bounds must satisfy "
                               f"0 < low < high, got ({lo:g}, {hi:g})")
+    family.check_bounds((lo, hi), mode, options)
     return lo, hi
 
 
@@ -274,7 +366,10 @@ class DesignEvaluator:
             "first_mode": None if self.first_mode is None else {
                 "natural_frequency_hz": self.first_mode.natural_frequency_hz,
                 "damped_frequency_hz": self.first_mode.damped_frequency_hz,
-                "damping_ratio": self.first_mode.damping_ratio},
+                "damping_ratio": self.first_mode.damping_ratio,
+                **{k: self.first_mode.to_dict()[k] for k in (
+                    "residue", "step_amplitude_mps2_per_Nm") if hasattr(self.first_mode,
+                                                                        "to_dict")}},
             "manoeuvre": self.manoeuvre.name,
             "manoeuvre_parameters": dict(self.manoeuvre.parameters),
             "versions": package_versions(),

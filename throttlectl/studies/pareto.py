@@ -131,7 +131,9 @@ def pareto_front(plant, families: Iterable[str], comfort: str = DEFAULT_COMFORT,
                  options: Mapping[str, Mapping[str, Any]] | None = None,
                  gear: int | None = None, engine_speed_rpm: float | None = None,
                  linear: bool = False) -> ParetoResult:
-    """Scan each family over its bounds (``points`` designs) and keep the non-dominated ones.
+    """Scan each family over its bounds (``points`` designs; default: derived from the plant's
+    design mode, :meth:`~throttlectl.studies.families.Family.bounds`) and keep the
+    non-dominated ones.
 
     ``plant``, ``gear``, ``engine_speed_rpm`` and ``linear`` as in
     :class:`~throttlectl.studies.case.Case`; ``bounds`` and ``options`` are per family
@@ -151,13 +153,17 @@ def pareto_front(plant, families: Iterable[str], comfort: str = DEFAULT_COMFORT,
         if key not in families:
             raise SimulationError(f"bounds/options given for {key!r}, which is not among the "
                                   f"families ({', '.join(families)})")
-    checked = [(f, check_bounds(f, bounds.get(f.name)), check_options(f, options.get(f.name)))
-               for f in fams]
+    checked = []
+    for f in fams:
+        opts = check_options(f, options.get(f.name))
+        ev = DesignEvaluator(plant, f, manoeuvre, settings, comfort, opts, gear=gear,
+                             engine_speed_rpm=engine_speed_rpm, linear=linear)
+        # Each family's interval follows the design mode (given bounds are checked against it),
+        # all before the first run.
+        checked.append((f, check_bounds(f, bounds.get(f.name), ev.first_mode, opts), ev))
     out: dict[str, FamilyFront] = {}
     meta: dict = {}
-    for fam, lo_hi, opts in checked:
-        ev = DesignEvaluator(plant, fam, manoeuvre, settings, comfort, opts, gear=gear,
-                             engine_speed_rpm=engine_speed_rpm, linear=linear)
+    for fam, lo_hi, ev in checked:
         pts = [ev(x, "scan") for x in ev.grid(lo_hi, points)]
         triples = [(p.response_time_s, p.comfort, p.parameter) for p in pts]
         keep = non_dominated([(t[0], t[1]) for t in triples])

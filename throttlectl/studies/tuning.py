@@ -170,7 +170,9 @@ def tune(plant, family: str, comfort: str = DEFAULT_COMFORT, *,
     manoeuvre : str or Manoeuvre
     settings : SimulationSettings, optional
     bounds : (low, high), optional
-        Search interval of the tuned parameter (default: the family's).
+        Search interval of the tuned parameter (default: the family's on this plant's design
+        mode, :meth:`~throttlectl.studies.families.Family.bounds`; given bounds are checked
+        against the mode).
     options : dict, optional
         Fixed options of the family (``order`` for ``butterworth``, ``vtol`` for ``ei``) and
         ``sample_time_s``.
@@ -190,7 +192,6 @@ def tune(plant, family: str, comfort: str = DEFAULT_COMFORT, *,
     fam = get_family(family)
     comfort = check_comfort(comfort)
     options = check_options(fam, options)
-    lo_hi = check_bounds(fam, bounds)
     if (max_response_time_s is None) == (max_comfort is None):
         raise SimulationError("give exactly one of max_response_time_s and max_comfort")
     limit = max_response_time_s if max_comfort is None else max_comfort
@@ -205,6 +206,8 @@ def tune(plant, family: str, comfort: str = DEFAULT_COMFORT, *,
 
     ev = DesignEvaluator(plant, fam, manoeuvre, settings, comfort, options, gear=gear,
                          engine_speed_rpm=engine_speed_rpm, linear=linear)
+    # The default interval follows the design mode; given bounds are checked against it.
+    lo_hi = check_bounds(fam, bounds, ev.first_mode, options)
     if max_comfort is None:
         objective, constraint = comfort, RESPONSE_KEY
     else:
