@@ -173,14 +173,25 @@ def modal_analysis(plant) -> ModalAnalysis:
     The residue of each non-rigid eigenvalue ``p_k`` in the transfer engine torque -> vehicle
     acceleration is ``r_k = (C v_k)(w_k^H B) / (w_k^H v_k)`` (right and left eigenvectors of the
     dynamic matrix, see the module docstring).
+
+    Parameters
+    ----------
+    plant : Plant or control.StateSpace
+        A plant (its :meth:`~throttlectl.plant.driveline.Plant.state_space`), or a state space
+        labelled as one, e.g. a linearisation of the truth plant
+        (:func:`throttlectl.plant.nonlinear.linearise`): the shapes are read from the states
+        named ``<node>_angle_rad``, the residues from the input ``engine_torque_Nm`` and the
+        output ``vehicle_accel_mps2``.
     """
-    sys = plant.state_space()
-    A = sys.A
+    sys = plant.state_space() if callable(getattr(plant, "state_space", None)) else plant
+    A = np.asarray(sys.A)
     values, left, vectors = scipy.linalg.eig(A, left=True, right=True)
     b, c = _participation_signals(sys)
     scale = max(1.0, float(np.abs(values).max()))
     rigid = np.abs(values) <= RIGID_BODY_TOLERANCE * math.sqrt(np.finfo(float).eps * scale)
-    m = plant.n_massive
+    suffix = "_angle_rad"
+    rows = [i for i, label in enumerate(sys.state_labels) if label.endswith(suffix)]
+    names = [sys.state_labels[i][:-len(suffix)] for i in rows]
     modes = []
     for k, s in enumerate(values):
         if rigid[k]:
@@ -191,9 +202,9 @@ def modal_analysis(plant) -> ModalAnalysis:
         s = complex(s)
         if abs(s.imag) <= 1e-12 * scale:
             s = complex(s.real, 0.0)
-        angles = vectors[m:, k]
-        peak = angles[np.argmax(np.abs(angles))]
-        shape = {name: complex(v / peak) for name, v in zip(plant.node_names, angles)} if abs(
+        angles = vectors[rows, k]
+        peak = angles[np.argmax(np.abs(angles))] if rows else 0.0
+        shape = {name: complex(v / peak) for name, v in zip(names, angles)} if abs(
             peak) > 0 else {}
         wn = abs(s)
         residue = None
