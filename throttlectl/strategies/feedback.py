@@ -25,13 +25,18 @@ last ones)::
 with ``w`` the first mode's damped frequency (the lag's phase delay there;
 :func:`air_lead_steps`). With a **fast path** (spark
 retard or an e-machine, :mod:`throttlectl.strategies.torque_model`) the PD law is the *total*
-request, predicted over the fast path's delay (``"auto"``: ``round(D_f / Ts)``) and projected on
+request, predicted over the fast path's delay (``"auto"``: ``D_f / Ts`` rounded up when the
+remainder exceeds a tenth of a sample, :func:`fast_lead_steps`) and projected on
 its authority around the air torque (:class:`~throttlectl.strategies.requests.RequestLimits`); the
 air request is the same PD law predicted over the air path's lead (``air_prediction_steps``,
 ``"auto"`` as above), so that the air torque follows the total and the fast path keeps its
 authority where a shuffle needs more than the spark reserve (first gear), or the driver's
 demand (``air_prediction_steps = "demand"``). The strategy then returns a
 :class:`~throttlectl.plant.torque_path.TorqueRequest`.
+
+``kp_Nms_per_rad = "auto"`` (the bundled file) takes the largest gain up to
+``kp_max_Nms_per_rad`` whose loop keeps stated gain and phase margins on the design plant with its
+torque path (:mod:`throttlectl.strategies.damping_gain`).
 
 *LQG*: the steady Kalman filter of :mod:`throttlectl.strategies.observer` and the LQR of the MPC's LQ
 problem (:func:`throttlectl.strategies.mpc.problem.make_problem`): the gain that the unconstrained MPC
@@ -65,6 +70,8 @@ from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
 from throttlectl.strategies.mpc.problem import MPCSettings, make_problem
 from throttlectl.strategies.observer import MEASUREMENTS as MEASURED
 from throttlectl.strategies.observer import KalmanObserver, NoiseModel, measured
+from throttlectl.strategies.damping_gain import (GAIN_MARGIN_MIN_DB, PEAK_SENSITIVITY_MAX,
+                                                PHASE_MARGIN_MIN_DEG, margin_gain)
 from throttlectl.strategies.ranges import MAX_PREDICTION_S, check_range
 from throttlectl.strategies.requests import RequestLimits
 
@@ -154,6 +161,14 @@ class ActiveDamping:
         rows = [_held_prediction(m.A, m.B, c, h) for h in horizons]
         self._predict_state = np.array([r[0] for r in rows])
         self._predict_held = np.array([r[1] for r in rows])
+
+    def linear_controller(self):
+        """The law as a discrete ``control.StateSpace`` (inputs the measured speeds and the
+        demand, outputs the requests), valid while no limit acts
+        (:func:`throttlectl.strategies.linear_form.active_damping_controller`)."""
+        from throttlectl.strategies.linear_form import active_damping_controller
+
+        return active_damping_controller(self)
 
     def speed_difference(self, measurement) -> float:
         """Engine minus wheel speed, both on the engine shaft [rad/s]; a
@@ -275,10 +290,22 @@ class LQGController:
     def diagnostics(self) -> dict:
         return {"saturated_steps": self.saturated_steps}
 
+    def linear_controller(self):
+        """Kalman filter + LQR as a discrete ``control.StateSpace`` (inputs the measured speeds
+        and the demand, outputs the requests), valid while no limit acts
+        (:func:`throttlectl.strategies.linear_form.lq_controller`)."""
+        from throttlectl.strategies.linear_form import lq_controller
+
+        return lq_controller(self.observer, self.model, self.problem, self.sample_time_s,
+                             f"{self.name} (linear)")
+
 
 # ---- controller files ---------------------------------------------------------------------------
 AD_KEYS = ("kp_Nms_per_rad", "kd_Nms2_per_rad", "prediction_steps",
-           "air_prediction_steps") + NOISE_KEYS + PATH_KEYS
+           "air_prediction_steps", "kp_max_Nms_per_rad", "gain_margin_min_db",
+           "phase_margin_min_deg", "peak_sensitivity_max") + NOISE_KEYS + PATH_KEYS
+AUTO_ONLY = ("kp_max_Nms_per_rad", "gain_margin_min_db", "phase_margin_min_deg",
+             "peak_sensitivity_max")
 LQG_SKIP = ("horizon", "jerk_max_mps3", "shaft_torque_max_Nm", "slack_weight",
             "slack_linear_weight")
 LQG_KEYS = tuple(k for k in SETTINGS_KEYS if k not in LQG_SKIP) + MODEL_KEYS
@@ -290,7 +317,20 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
     predictor through the observer (noise keys as LQG); ``use_fast_path``,
     ``air_prediction_steps`` (fast path only)."""
     check_design_keys(params, AD_KEYS, source)
-    kp = number(params, "kp_Nms_per_rad", source, positive=False)
+    auto_gain = params.get("kp_Nms_per_rad") == "auto"
+    if auto_gain:
+        kp = number(params, "kp_max_Nms_per_rad", source, 10.0, plausible="kp_Nms_per_rad")
+        targets = (number(params, "gain_margin_min_db", source, GAIN_MARGIN_MIN_DB,
+                          positive=False),
+                   number(params, "phase_margin_min_deg", source, PHASE_MARGIN_MIN_DEG,
+                          positive=False),
+                   number(params, "peak_sensitivity_max", source, PEAK_SENSITIVITY_MAX))
+    else:
+        for key in AUTO_ONLY:
+            if key in params:
+                raise ControllerFileError(source, f"parameters.{key}",
+                                          'only with kp_Nms_per_rad = "auto"')
+        kp = number(params, "kp_Nms_per_rad", source, positive=False)
     kd = number(params, "kd_Nms2_per_rad", source, 0.0, positive=False)
     for key, value in (("kp_Nms_per_rad", kp), ("kd_Nms2_per_rad", kd)):
         if value < 0:
@@ -304,7 +344,7 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
         path = context.torque_path(source)
     fast = fast_wanted and path.fast is not None
     air_auto = air_lead_steps(path, context.plant, ts)
-    auto = int(round(path.fast.delay_s / ts)) if fast else air_auto
+    auto = fast_lead_steps(path.fast.delay_s, ts) if fast else air_auto
     steps = _steps(params, "prediction_steps", auto, source, ts)
     air_steps = _steps(params, "air_prediction_steps", air_auto, source, ts, allow_none=True)
     if not fast:
@@ -313,11 +353,38 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
     noise_given = any(k in params for k in NOISE_KEYS)
     lo, hi = engine_range(context.plant)
     with design_errors(source):
-        if steps > 0 or not path.is_ideal or noise_given:
+        if steps > 0 or not path.is_ideal or noise_given or auto_gain:
             plant = require_plant(context, source)
+        if steps > 0 or not path.is_ideal or noise_given:
             observer = KalmanObserver(plant, ts, noise_model(params, source), path, fast)
-        return ActiveDamping(kp, kd, -4.0 if lo is None else lo, 40.0 if hi is None else hi,
-                             ts, observer, steps, path, air_steps)
+
+        def build(gain):
+            return ActiveDamping(gain, kd, -4.0 if lo is None else lo,
+                                 40.0 if hi is None else hi, ts, observer, steps, path, air_steps)
+
+        if not auto_gain:
+            return build(kp)
+        strategy, found = margin_gain(build, plant, path, kp, *targets, source)
+        strategy.design_margins = found
+        strategy.name += " (auto gain)"
+        return strategy
+
+
+def fast_lead_steps(delay_s: float, sample_time_s: float) -> int:
+    """ECU samples by which the fast path's request must lead: ``D_f / Ts`` rounded up when the
+    remainder matters (more than :data:`LEAD_REMAINDER` of a sample), else down.
+
+    A request sent at sample ``k`` acts over ``[k Ts + D_f, (k + 1) Ts + D_f)``: its centre lies
+    ``D_f + Ts / 2`` ahead, so a remainder of a few tenths of a sample is worth a whole one
+    (``genta_ex31_1_hev``: 3 ms at 10 ms was rounded to no lead, and the loop limit-cycled).
+    """
+    ratio = delay_s / sample_time_s
+    whole = math.floor(ratio + 1e-9)
+    return whole + int(ratio - whole > LEAD_REMAINDER)
+
+
+LEAD_REMAINDER = 0.1
+"""Remainder of ``D_f / Ts`` [samples] above which the fast-path lead is rounded up."""
 
 
 def air_lead_steps(path: TorquePath, plant, sample_time_s: float) -> int:

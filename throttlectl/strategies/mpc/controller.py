@@ -193,6 +193,16 @@ class MPCController:
             x[N * pu:N * pu + (N - 1) * n] = states[1:].ravel()
         return x, None
 
+    def linear_controller(self):
+        """The unconstrained equivalent: Kalman filter + the infinite-horizon LQR of the
+        problem's weights and terminal cost (:func:`~throttlectl.strategies.mpc.problem.lqr_move`)
+        as a discrete ``control.StateSpace`` (inputs the measured speeds and the demand, outputs
+        the requests; :func:`throttlectl.strategies.linear_form.lq_controller`)."""
+        from throttlectl.strategies.linear_form import lq_controller
+
+        return lq_controller(self.observer, self.model, self.problem, self.sample_time_s,
+                             f"{self.name} unconstrained (linear)")
+
     def diagnostics(self) -> dict:
         """Counts merged into the run's scores."""
         times = np.array(self.solve_times_s) * 1e3
