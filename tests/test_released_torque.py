@@ -20,12 +20,10 @@ from throttlectl.studies.case import Case
 from throttlectl.studies.pipeline import run_case
 
 #: (plant, strategy) -> why it fails today (measured).
-KNOWN_FAILURES = {
-    ("genta_ex31_1_hev", "active_damping"):
-        "limit cycle through the e-machine fast path: about 20 Hz, engine torque between -17 and "
-        "+13 N m with the pedal released (16.7 N m off M_f at t = 3.29 s), seat acceleration "
-        "0.147 m/s^2 std still at t = 4 s; by p2p alone (0.0022 m/s^2, low-passed at 25 Hz) it "
-        "would rank among the best",
+KNOWN_FAILURES: dict[tuple[str, str], str] = {
+    # (genta_ex31_1_hev, active_damping) limit-cycled at 20 Hz with Kp = 10 and no lead over the
+    # e-machine's 3 ms; the margin-based gain and the rounded-up lead fixed it (Kp = 7.29, h = 1:
+    # GM 13.3 dB, Ms 1.51; controllers/README.md, "Active damping's gain").
 }
 
 CASES = [pytest.param(plant, strategy, id=f"{plant}-{strategy}",

@@ -27,6 +27,7 @@ class _Parser(argparse.ArgumentParser):
 def _commands() -> dict[str, tuple[Callable, Callable]]:
     from throttlectl.cli import commands as c
     from throttlectl.cli import listing
+    from throttlectl.cli import margins as m
     from throttlectl.cli import tuning as t
 
     return {
@@ -40,6 +41,7 @@ def _commands() -> dict[str, tuple[Callable, Callable]]:
         "pareto": (t.add_pareto_arguments, t.run_pareto),
         "schedule": (t.add_schedule_arguments, t.run_schedule),
         "list": (listing.add_list_arguments, listing.run_list),
+        "margins": (m.add_margins_arguments, m.run_margins),
     }
 
 

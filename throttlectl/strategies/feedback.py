@@ -25,8 +25,8 @@ last ones)::
 with ``w`` the first mode's damped frequency (the lag's phase delay there;
 :func:`air_lead_steps`). With a **fast path** (spark
 retard or an e-machine, :mod:`throttlectl.strategies.torque_model`) the PD law is the *total*
-request, predicted over the fast path's delay (``"auto"``: ``D_f / Ts`` rounded up when the
-remainder exceeds a tenth of a sample, :func:`fast_lead_steps`) and projected on
+request, predicted over the fast path's delay (``"auto"``: ``D_f / Ts`` rounded down or up,
+whichever loop has the better margins, :func:`fast_leads`) and projected on
 its authority around the air torque (:class:`~throttlectl.strategies.requests.RequestLimits`); the
 air request is the same PD law predicted over the air path's lead (``air_prediction_steps``,
 ``"auto"`` as above), so that the air torque follows the total and the fast path keeps its
@@ -344,8 +344,12 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
         path = context.torque_path(source)
     fast = fast_wanted and path.fast is not None
     air_auto = air_lead_steps(path, context.plant, ts)
-    auto = fast_lead_steps(path.fast.delay_s, ts) if fast else air_auto
-    steps = _steps(params, "prediction_steps", auto, source, ts)
+    leads = fast_leads(path.fast.delay_s, ts) if fast else (air_auto,)
+    steps = _steps(params, "prediction_steps", leads[0], source, ts)
+    if params.get("prediction_steps", "auto") != "auto":
+        leads = (steps,)
+    for lead in leads[1:]:
+        _steps({"prediction_steps": lead}, "prediction_steps", lead, source, ts)
     air_steps = _steps(params, "air_prediction_steps", air_auto, source, ts, allow_none=True)
     if not fast:
         air_steps = None                 # air-only: prediction_steps is the air path's lead
@@ -353,38 +357,51 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
     noise_given = any(k in params for k in NOISE_KEYS)
     lo, hi = engine_range(context.plant)
     with design_errors(source):
-        if steps > 0 or not path.is_ideal or noise_given or auto_gain:
+        if max(leads) > 0 or not path.is_ideal or noise_given or auto_gain:
             plant = require_plant(context, source)
-        if steps > 0 or not path.is_ideal or noise_given:
+        if max(leads) > 0 or not path.is_ideal or noise_given:
             observer = KalmanObserver(plant, ts, noise_model(params, source), path, fast)
 
-        def build(gain):
+        def build(gain, lead):
             return ActiveDamping(gain, kd, -4.0 if lo is None else lo,
-                                 40.0 if hi is None else hi, ts, observer, steps, path, air_steps)
+                                 40.0 if hi is None else hi, ts, observer, lead, path, air_steps)
 
-        if not auto_gain:
-            return build(kp)
-        strategy, found = margin_gain(build, plant, path, kp, *targets, source)
+        if not auto_gain and len(leads) == 1:
+            return build(kp, leads[0])
+        designs = []
+        for lead in leads:
+            if auto_gain:
+                designs.append(margin_gain(lambda g, h=lead: build(g, h), plant, path, kp,
+                                           *targets, source))
+            else:
+                from throttlectl.evaluation.margins import strategy_margins
+
+                strategy = build(kp, lead)
+                designs.append((strategy, strategy_margins(strategy, plant, path)))
+        # The larger admissible gain, then a stable loop, then the nearest rounding of D_f / Ts.
+        ratio = path.fast.delay_s / ts if fast else 0.0
+        strategy, found = min(designs, key=lambda d: (-d[0].kp, not d[1].closed_loop_stable,
+                                                      abs(d[0].prediction_steps - ratio)))
         strategy.design_margins = found
-        strategy.name += " (auto gain)"
+        if auto_gain:
+            strategy.name += " (auto gain)"
         return strategy
 
 
-def fast_lead_steps(delay_s: float, sample_time_s: float) -> int:
-    """ECU samples by which the fast path's request must lead: ``D_f / Ts`` rounded up when the
-    remainder matters (more than :data:`LEAD_REMAINDER` of a sample), else down.
+def fast_leads(delay_s: float, sample_time_s: float) -> tuple[int, ...]:
+    """The candidate leads of the fast path's request [ECU samples]: ``D_f / Ts`` rounded down
+    and up (one value when it is a whole number).
 
-    A request sent at sample ``k`` acts over ``[k Ts + D_f, (k + 1) Ts + D_f)``: its centre lies
-    ``D_f + Ts / 2`` ahead, so a remainder of a few tenths of a sample is worth a whole one
-    (``genta_ex31_1_hev``: 3 ms at 10 ms was rounded to no lead, and the loop limit-cycled).
+    A request sent at sample ``k`` acts over ``[k Ts + D_f, (k + 1) Ts + D_f)``, its centre
+    ``D_f + Ts / 2`` ahead, so neither rounding is right for every delay: with
+    ``prediction_steps = "auto"`` the design takes the one whose loop admits the larger gain
+    (``kp_Nms_per_rad = "auto"``) or, for a given gain, gives a stable loop
+    (:mod:`throttlectl.evaluation.margins`); where both do equally, the nearest rounding. ``genta_ex31_1_hev``: 3 ms at 10 ms,
+    rounded to no lead before, limit-cycled at 20 Hz; one sample of lead admits Kp = 7.3.
     """
     ratio = delay_s / sample_time_s
-    whole = math.floor(ratio + 1e-9)
-    return whole + int(ratio - whole > LEAD_REMAINDER)
-
-
-LEAD_REMAINDER = 0.1
-"""Remainder of ``D_f / Ts`` [samples] above which the fast-path lead is rounded up."""
+    down = math.floor(ratio + 1e-9)
+    return (down,) if ratio - down <= 1e-9 else (down, down + 1)
 
 
 def air_lead_steps(path: TorquePath, plant, sample_time_s: float) -> int:
