@@ -66,7 +66,7 @@ from throttlectl.strategies.mpc.config import (MODEL_KEYS, NOISE_KEYS, PATH_KEYS
                                                check_design_keys, cutoff, engine_range,
                                                mpc_settings, noise_model, require_plant, shaft,
                                                use_fast_path)
-from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
+from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, quasi_static_split, reduce_model
 from throttlectl.strategies.mpc.problem import MPCSettings, make_problem
 from throttlectl.strategies.observer import MEASUREMENTS as MEASURED
 from throttlectl.strategies.observer import KalmanObserver, NoiseModel, measured
@@ -101,6 +101,10 @@ class ActiveDamping:
         With the fast path modelled: the air request is the same PD law on the speed difference
         predicted this many samples ahead (its lead over the air path), so that the air torque
         follows the total and the fast path keeps its authority; None: the driver's demand.
+    speed_row : (ndarray, ndarray) or None
+        ``(row, held)``: the speed difference the PD acts on is ``row @ x + held @ u_prev``
+        (observer state, requests held; needs ``observer``); None: engine minus wheel speed.
+        :func:`slow_speed_row` residualises the modes above a cut-off.
 
     Attributes
     ----------
@@ -112,7 +116,7 @@ class ActiveDamping:
                  torque_min_Nm: float = -4.0, torque_max_Nm: float = 40.0,
                  sample_time_s: float = 0.01, observer: KalmanObserver | None = None,
                  prediction_steps: int = 0, design_torque_path: TorquePath | None = None,
-                 air_prediction_steps: int | None = None):
+                 air_prediction_steps: int | None = None, speed_row: np.ndarray | None = None):
         if kp_Nms_per_rad < 0 or kd_Nms2_per_rad < 0:
             raise ControllerFileError(DESIGN_SOURCE, "kp_Nms_per_rad",
                                       "active damping gains must be >= 0")
@@ -153,14 +157,17 @@ class ActiveDamping:
                 self.name += f", air h={air_prediction_steps}"
             self.name += ")"
         self._requests = RequestLimits(m, *self.limits)
-        c = m.C[0] - m.C[1]                          # engine - wheel speed
+        if speed_row is None:
+            c, held = m.C[0] - m.C[1], np.zeros(m.n_inputs)
+        else:
+            c, held = (np.asarray(r, dtype=float) for r in speed_row)
         horizons = [self.prediction_steps]
         if self.uses_fast_path and air_prediction_steps is not None:
             horizons.append(int(air_prediction_steps))
         # dw^_{k+h|k} = c (A^h x_k|k + sum_{j<h} A^j B u_{k-1}): the later requests held.
         rows = [_held_prediction(m.A, m.B, c, h) for h in horizons]
         self._predict_state = np.array([r[0] for r in rows])
-        self._predict_held = np.array([r[1] for r in rows])
+        self._predict_held = np.array([r[1] + held for r in rows])
 
     def linear_controller(self):
         """The law as a discrete ``control.StateSpace`` (inputs the measured speeds and the
@@ -303,7 +310,7 @@ class LQGController:
 # ---- controller files ---------------------------------------------------------------------------
 AD_KEYS = ("kp_Nms_per_rad", "kd_Nms2_per_rad", "prediction_steps",
            "air_prediction_steps", "kp_max_Nms_per_rad", "gain_margin_min_db",
-           "phase_margin_min_deg", "peak_sensitivity_max") + NOISE_KEYS + PATH_KEYS
+           "phase_margin_min_deg", "peak_sensitivity_max", "cutoff_hz") + NOISE_KEYS + PATH_KEYS
 AUTO_ONLY = ("kp_max_Nms_per_rad", "gain_margin_min_db", "phase_margin_min_deg",
              "peak_sensitivity_max")
 LQG_SKIP = ("horizon", "jerk_max_mps3", "shaft_torque_max_Nm", "slack_weight",
@@ -354,17 +361,25 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
     if not fast:
         air_steps = None                 # air-only: prediction_steps is the air path's lead
     observer = None
-    noise_given = any(k in params for k in NOISE_KEYS)
+    noise_given = any(k in params for k in NOISE_KEYS) or "cutoff_hz" in params
     lo, hi = engine_range(context.plant)
     with design_errors(source):
         if max(leads) > 0 or not path.is_ideal or noise_given or auto_gain:
             plant = require_plant(context, source)
         if max(leads) > 0 or not path.is_ideal or noise_given:
             observer = KalmanObserver(plant, ts, noise_model(params, source), path, fast)
+        row = None
+        if "cutoff_hz" in params:
+            row = slow_speed_row(plant, observer, cutoff(params, source))
+            if not np.any(np.abs(row[0][:observer.model.path.n_plant]) > 1e-12):
+                raise ControllerFileError(source, "parameters.cutoff_hz",
+                                          f"{params['cutoff_hz']!r} Hz lies below every "
+                                          "torsional mode: no speed difference is left to damp")
 
         def build(gain, lead):
             return ActiveDamping(gain, kd, -4.0 if lo is None else lo,
-                                 40.0 if hi is None else hi, ts, observer, lead, path, air_steps)
+                                 40.0 if hi is None else hi, ts, observer, lead, path, air_steps,
+                                 row)
 
         if not auto_gain and len(leads) == 1:
             return build(kp, leads[0])
@@ -386,6 +401,35 @@ def build_active_damping(params: dict, context: DesignContext, source: str) -> A
         if auto_gain:
             strategy.name += " (auto gain)"
         return strategy
+
+
+def slow_speed_row(plant, observer: KalmanObserver, cutoff_hz: float):
+    """The engine-wheel speed difference with the driveline's modes above ``cutoff_hz`` [Hz]
+    residualised (:func:`~throttlectl.strategies.mpc.model.quasi_static_split`), as a row on
+    the observer's state and a row on the requests held: ``dw = row @ x + held @ u_prev``.
+
+    The ECU samples the speeds at ``1 / Ts``; the driveline's modes above the Nyquist frequency
+    (Example 31.1: 55-140 Hz at 100 Hz) alias into the measured difference (the 57 Hz mode at
+    43 Hz), and a PD on it destabilises them: with ``Kp = 10`` the loop on ``genta_ex31_1`` and
+    ``genta_ex31_1_si`` has a spectral radius of 1.036 at 43 Hz. On the observer's estimate
+    those modes are replaced by their quasi-static response to the torque and the load, as the
+    MPC's reduced model replaces them; in steady motion the difference is still 0.
+    """
+    m = observer.model
+    n = m.path.n_plant
+    sys = plant.control_oriented
+    keep, static = quasi_static_split(sys.A, sys.B, cutoff_hz)
+    c = (m.C[0] - m.C[1])[:n]
+    row = np.zeros(m.n_states)
+    row[:n] = c @ keep
+    q_torque, q_load = c @ static                    # per N m of engine torque, of load torque
+    held = np.zeros(m.n_inputs)
+    if m.path.torque_row is None:                    # ideal path: the torque is the request held
+        held[0] = q_torque
+    else:
+        row[:-1] += q_torque * m.path.torque_row      # the torque the plant receives
+    row[-1] += q_load                                # the load estimate
+    return row, held
 
 
 def fast_leads(delay_s: float, sample_time_s: float) -> tuple[int, ...]:

@@ -158,6 +158,32 @@ def _real_basis(vectors: np.ndarray, values: np.ndarray) -> np.ndarray:
     return np.column_stack(cols) if cols else np.zeros((vectors.shape[0], 0))
 
 
+def quasi_static_split(A: np.ndarray, B: np.ndarray, cutoff_hz: float):
+    """Residualisation of the modes of ``x' = A x + B u`` above ``cutoff_hz`` (singular
+    perturbation), as matrices on the full state.
+
+    Returns
+    -------
+    keep : ndarray (n, n)
+        ``I - T_f W_f``: the state without its fast-mode part.
+    static : ndarray (n, m)
+        ``-T_f A_f^-1 W_f B``: the fast modes' quasi-static response to the inputs.
+
+    ``keep @ x + static @ u`` is ``x`` with the fast modes at their quasi-static value: equal to
+    ``x`` in every steady (also uniformly accelerating) motion, without the fast modes'
+    oscillation. None of the fast modes: ``keep = I``, ``static = 0``.
+    """
+    values, vectors = np.linalg.eig(A)
+    fast = np.abs(values) > 2 * np.pi * cutoff_hz
+    n = A.shape[0]
+    if not fast.any():
+        return np.eye(n), np.zeros((n, B.shape[1]))
+    basis = np.hstack([_real_basis(vectors[:, m], values[m]) for m in (fast, ~fast)])
+    k = int(fast.sum())
+    Tf, Wf = basis[:, :k], np.linalg.inv(basis)[:k]
+    return np.eye(n) - Tf @ Wf, -Tf @ np.linalg.solve(Wf @ A @ Tf, Wf @ B)
+
+
 def reduce_model(plant, sample_time_s: float, cutoff_hz: float = DEFAULT_CUTOFF_HZ,
                  torque_path: TorquePath | None = None, use_fast: bool = True,
                  shaft: str | None = None) -> ControlModel:
