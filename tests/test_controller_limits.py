@@ -266,8 +266,13 @@ def test_non_finite_measurement_is_a_simulation_error(si, name, bad):
 
 
 def test_classic_active_damping_rejects_nan_too(ex31_1):
-    """The PD without an observer (ideal torque path) reads the speeds itself."""
-    strategy = load_controller("active_damping", ex31_1.modes().first_mode, plant=ex31_1)
+    """The PD without an observer (ideal torque path, no cutoff_hz: the bundled file's
+    cutoff_hz builds the observer) reads the speeds itself."""
+    from throttlectl.strategies.controller_file import load_controller_dict
+
+    strategy = load_controller_dict({"type": "active_damping",
+                                     "parameters": {"kp_Nms_per_rad": 10.0}},
+                                    ex31_1.modes().first_mode, plant=ex31_1)
     assert strategy.observer is None
     good = {"engine_speed_radps": 157.0, "wheel_speed_radps": 157.0}
     strategy.reset(10.0, good)

@@ -31,10 +31,12 @@ KNOWN_MISSES = {
     ("genta_ex31_1_nonlinear", 2, 1500.0, "lqg"): "tip-out: same artefact of none's p2p",
     ("genta_ex31_1_nonlinear", 2, 1500.0, "mpc"): "tip-out: same artefact of none's p2p",
     ("genta_ex31_1_nonlinear", 4, 1500.0, "active_damping"):
-        "tip-out 0.59 of none (0.053 vs 0.089 m/s^2): a limit cycle through the backlash after "
-        "the tip-out, spark retard saturated at its -12 N m (run health flags it)",
+        "tip-out 0.58 of none: a limit cycle through the backlash after the tip-out, spark "
+        "retard saturated at its -12 N m (run health flags it; 0.59, 0.053 vs 0.089 m/s^2, "
+        "before the margin-based design)",
     ("genta_ex31_1_nonlinear", 5, 1500.0, "active_damping"):
-        "tip-out 0.79 of none (0.085 vs 0.108 m/s^2): the same limit cycle as in gear 4",
+        "tip-out 0.81 of none: the same limit cycle as in gear 4 (0.79 before the "
+        "margin-based design)",
 }
 
 

@@ -27,7 +27,8 @@ from throttlectl.evaluation.margins import (frequency_grid, loop_transfer, margi
                                             plant_loop_model, strategy_margins)
 from throttlectl.evaluation.responses import acceleration_responses, frequencies_hz
 from throttlectl.plant.torque_path import TorquePath, TorqueRequest
-from throttlectl.strategies.feedback import ActiveDamping, fast_leads
+from throttlectl.strategies.active_damping_file import fast_leads
+from throttlectl.strategies.feedback import ActiveDamping
 from throttlectl.strategies.mpc.problem import augmented_dynamics, stage_weight
 from throttlectl.strategies.mpc.qp import move_weights
 from throttlectl.studies.pipeline import design_strategy, plant_point

@@ -55,7 +55,7 @@ BUILDERS: Mapping[str, str] = MappingProxyType({
     "zvd": "throttlectl.strategies.feedforward:build_zvd",
     "ei": "throttlectl.strategies.feedforward:build_ei",
     "rate_limit": "throttlectl.strategies.feedforward:build_rate_limit",
-    "active_damping": "throttlectl.strategies.feedback:build_active_damping",
+    "active_damping": "throttlectl.strategies.active_damping_file:build_active_damping",
     "lqg": "throttlectl.strategies.feedback:build_lqg",
     "mpc": "throttlectl.strategies.mpc:build_mpc",
 })
