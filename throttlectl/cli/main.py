@@ -28,6 +28,7 @@ def _commands() -> dict[str, tuple[Callable, Callable]]:
     from throttlectl.cli import commands as c
     from throttlectl.cli import listing
     from throttlectl.cli import logs
+    from throttlectl.cli import margins as m
     from throttlectl.cli import tuning as t
 
     return {
@@ -42,6 +43,7 @@ def _commands() -> dict[str, tuple[Callable, Callable]]:
         "schedule": (t.add_schedule_arguments, t.run_schedule),
         "list": (listing.add_list_arguments, listing.run_list),
         "log": (logs.add_log_arguments, logs.run_log),
+        "margins": (m.add_margins_arguments, m.run_margins),
     }
 
 

@@ -23,15 +23,21 @@ last ones)::
 
 ``h = "auto"`` leads the torque path at the shuffle: ``round((D_a + atan(w tau) / w) / Ts)``
 with ``w`` the first mode's damped frequency (the lag's phase delay there;
-:func:`air_lead_steps`). With a **fast path** (spark
+:func:`~throttlectl.strategies.active_damping_file.air_lead_steps`). With a **fast path** (spark
 retard or an e-machine, :mod:`throttlectl.strategies.torque_model`) the PD law is the *total*
-request, predicted over the fast path's delay (``"auto"``: ``round(D_f / Ts)``) and projected on
+request, predicted over the fast path's delay (``"auto"``: ``D_f / Ts`` rounded down or up,
+whichever loop has the better margins, :func:`~throttlectl.strategies.active_damping_file.fast_leads`) and projected on
 its authority around the air torque (:class:`~throttlectl.strategies.requests.RequestLimits`); the
 air request is the same PD law predicted over the air path's lead (``air_prediction_steps``,
 ``"auto"`` as above), so that the air torque follows the total and the fast path keeps its
 authority where a shuffle needs more than the spark reserve (first gear), or the driver's
 demand (``air_prediction_steps = "demand"``). The strategy then returns a
 :class:`~throttlectl.plant.torque_path.TorqueRequest`.
+
+``kp_Nms_per_rad = "auto"`` (the bundled file) takes the largest gain up to
+``kp_max_Nms_per_rad`` whose loop keeps stated gain and phase margins on the design plant with its
+torque path (:mod:`throttlectl.strategies.damping_gain`; the file's rules:
+:mod:`throttlectl.strategies.active_damping_file`).
 
 *LQG*: the steady Kalman filter of :mod:`throttlectl.strategies.observer` and the LQR of the MPC's LQ
 problem (:func:`throttlectl.strategies.mpc.problem.make_problem`): the gain that the unconstrained MPC
@@ -56,11 +62,10 @@ import numpy as np
 
 from throttlectl.errors import DESIGN_SOURCE, ControllerFileError
 from throttlectl.plant.torque_path import TorquePath, TorqueRequest
-from throttlectl.strategies.parameters import DesignContext, design_errors, number
-from throttlectl.strategies.mpc.config import (MODEL_KEYS, NOISE_KEYS, PATH_KEYS, SETTINGS_KEYS,
-                                               check_design_keys, cutoff, engine_range,
-                                               mpc_settings, noise_model, require_plant, shaft,
-                                               use_fast_path)
+from throttlectl.strategies.parameters import DesignContext, design_errors
+from throttlectl.strategies.mpc.config import (MODEL_KEYS, SETTINGS_KEYS, check_design_keys,
+                                               cutoff, mpc_settings, noise_model, require_plant,
+                                               shaft, use_fast_path)
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
 from throttlectl.strategies.mpc.problem import MPCSettings, make_problem
 from throttlectl.strategies.observer import MEASUREMENTS as MEASURED
@@ -94,6 +99,10 @@ class ActiveDamping:
         With the fast path modelled: the air request is the same PD law on the speed difference
         predicted this many samples ahead (its lead over the air path), so that the air torque
         follows the total and the fast path keeps its authority; None: the driver's demand.
+    speed_row : (ndarray, ndarray) or None
+        ``(row, held)``: the speed difference the PD acts on is ``row @ x + held @ u_prev``
+        (observer state, requests held; needs ``observer``); None: engine minus wheel speed.
+        :func:`slow_speed_row` residualises the modes above a cut-off.
 
     Attributes
     ----------
@@ -105,7 +114,7 @@ class ActiveDamping:
                  torque_min_Nm: float = -4.0, torque_max_Nm: float = 40.0,
                  sample_time_s: float = 0.01, observer: KalmanObserver | None = None,
                  prediction_steps: int = 0, design_torque_path: TorquePath | None = None,
-                 air_prediction_steps: int | None = None):
+                 air_prediction_steps: int | None = None, speed_row: np.ndarray | None = None):
         if kp_Nms_per_rad < 0 or kd_Nms2_per_rad < 0:
             raise ControllerFileError(DESIGN_SOURCE, "kp_Nms_per_rad",
                                       "active damping gains must be >= 0")
@@ -146,14 +155,25 @@ class ActiveDamping:
                 self.name += f", air h={air_prediction_steps}"
             self.name += ")"
         self._requests = RequestLimits(m, *self.limits)
-        c = m.C[0] - m.C[1]                          # engine - wheel speed
+        if speed_row is None:
+            c, held = m.C[0] - m.C[1], np.zeros(m.n_inputs)
+        else:
+            c, held = (np.asarray(r, dtype=float) for r in speed_row)
         horizons = [self.prediction_steps]
         if self.uses_fast_path and air_prediction_steps is not None:
             horizons.append(int(air_prediction_steps))
         # dw^_{k+h|k} = c (A^h x_k|k + sum_{j<h} A^j B u_{k-1}): the later requests held.
         rows = [_held_prediction(m.A, m.B, c, h) for h in horizons]
         self._predict_state = np.array([r[0] for r in rows])
-        self._predict_held = np.array([r[1] for r in rows])
+        self._predict_held = np.array([r[1] + held for r in rows])
+
+    def linear_controller(self):
+        """The law as a discrete ``control.StateSpace`` (inputs the measured speeds and the
+        demand, outputs the requests), valid while no limit acts
+        (:func:`throttlectl.strategies.linear_form.active_damping_controller`)."""
+        from throttlectl.strategies.linear_form import active_damping_controller
+
+        return active_damping_controller(self)
 
     def speed_difference(self, measurement) -> float:
         """Engine minus wheel speed, both on the engine shaft [rad/s]; a
@@ -275,81 +295,20 @@ class LQGController:
     def diagnostics(self) -> dict:
         return {"saturated_steps": self.saturated_steps}
 
+    def linear_controller(self):
+        """Kalman filter + LQR as a discrete ``control.StateSpace`` (inputs the measured speeds
+        and the demand, outputs the requests), valid while no limit acts
+        (:func:`throttlectl.strategies.linear_form.lq_controller`)."""
+        from throttlectl.strategies.linear_form import lq_controller
+
+        return lq_controller(self.observer, self.model, self.problem, self.sample_time_s,
+                             f"{self.name} (linear)")
+
 
 # ---- controller files ---------------------------------------------------------------------------
-AD_KEYS = ("kp_Nms_per_rad", "kd_Nms2_per_rad", "prediction_steps",
-           "air_prediction_steps") + NOISE_KEYS + PATH_KEYS
 LQG_SKIP = ("horizon", "jerk_max_mps3", "shaft_torque_max_Nm", "slack_weight",
             "slack_linear_weight")
 LQG_KEYS = tuple(k for k in SETTINGS_KEYS if k not in LQG_SKIP) + MODEL_KEYS
-
-
-def build_active_damping(params: dict, context: DesignContext, source: str) -> ActiveDamping:
-    """``type = "active_damping"``: ``kp_Nms_per_rad`` (required), ``kd_Nms2_per_rad``; through
-    a non-ideal design torque path (or with ``prediction_steps`` > 0 or noise keys), the Smith
-    predictor through the observer (noise keys as LQG); ``use_fast_path``,
-    ``air_prediction_steps`` (fast path only)."""
-    check_design_keys(params, AD_KEYS, source)
-    kp = number(params, "kp_Nms_per_rad", source, positive=False)
-    kd = number(params, "kd_Nms2_per_rad", source, 0.0, positive=False)
-    for key, value in (("kp_Nms_per_rad", kp), ("kd_Nms2_per_rad", kd)):
-        if value < 0:
-            raise ControllerFileError(source, f"parameters.{key}", f"must be >= 0, got {value!r}")
-        check_range(value, key, f"parameters.{key}", source)
-    ts = context.sample_time_s
-    fast_wanted = use_fast_path(params, source)
-    if context.plant is None and context.design_torque_path is None:
-        path = TorquePath.ideal()
-    else:
-        path = context.torque_path(source)
-    fast = fast_wanted and path.fast is not None
-    air_auto = air_lead_steps(path, context.plant, ts)
-    auto = int(round(path.fast.delay_s / ts)) if fast else air_auto
-    steps = _steps(params, "prediction_steps", auto, source, ts)
-    air_steps = _steps(params, "air_prediction_steps", air_auto, source, ts, allow_none=True)
-    if not fast:
-        air_steps = None                 # air-only: prediction_steps is the air path's lead
-    observer = None
-    noise_given = any(k in params for k in NOISE_KEYS)
-    lo, hi = engine_range(context.plant)
-    with design_errors(source):
-        if steps > 0 or not path.is_ideal or noise_given:
-            plant = require_plant(context, source)
-            observer = KalmanObserver(plant, ts, noise_model(params, source), path, fast)
-        return ActiveDamping(kp, kd, -4.0 if lo is None else lo, 40.0 if hi is None else hi,
-                             ts, observer, steps, path, air_steps)
-
-
-def air_lead_steps(path: TorquePath, plant, sample_time_s: float) -> int:
-    """ECU samples by which the air path lags at the shuffle: ``round((D_a + phi / w) / Ts)``
-    with ``phi = atan(w tau)`` the manifold lag's phase at the first mode's damped frequency
-    ``w`` (``tau`` itself if the plant has no oscillatory mode)."""
-    tau = path.time_constant_s
-    lead = tau
-    mode = plant.modes().first_mode if plant is not None and tau > 0 else None
-    if mode is not None and mode.damped_frequency_hz > 0:
-        w = 2.0 * math.pi * mode.damped_frequency_hz
-        lead = math.atan(w * tau) / w
-    return int(round((path.delay_s + lead) / sample_time_s))
-
-
-def _steps(params: dict, key: str, auto: int, source: str, sample_time_s: float,
-           allow_none: bool = False):
-    """An integer >= 0, ``"auto"`` (the default: ``auto``), or (``allow_none``) ``"demand"``;
-    a lead of at most :data:`~throttlectl.strategies.ranges.MAX_PREDICTION_S`."""
-    value = params.get(key, "auto")
-    if allow_none and value == "demand":
-        return None
-    if value != "auto" and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
-        extra = ', "demand"' if allow_none else ""
-        raise ControllerFileError(source, f"parameters.{key}",
-                                  f"expected an integer >= 0, \"auto\"{extra}, got {value!r}")
-    steps = auto if value == "auto" else value
-    reason = prediction_reason(steps, sample_time_s)
-    if reason:
-        given = f"\"auto\" gives {steps}" if value == "auto" else f"{steps}"
-        raise ControllerFileError(source, f"parameters.{key}", f"{given}: {reason}")
-    return steps
 
 
 def prediction_reason(steps: int, sample_time_s: float) -> str | None:
