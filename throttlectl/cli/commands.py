@@ -65,6 +65,8 @@ def run_modes(args):
                 "engine_speed_rpm": _rpm(plant),
                 "rigid_body_modes": analysis.rigid_body_count,
                 "first_mode": first.to_dict() if first else None,
+                "design_mode": (analysis.shuffle_mode.to_dict() if analysis.shuffle_mode
+                                else None),
                 "modes": [m.to_dict() for m in analysis.modes]}
     return format_modes(plant, analysis)
 
@@ -83,7 +85,7 @@ def format_modes(plant, analysis) -> str:
     lines = [head, f"{'#':>3}  {'Re(s) [1/s]':>12}  {'Im(s) [rad/s]':>13}  {'f_d [Hz]':>9}  "
                    f"{'f_n [Hz]':>9}  {'zeta [-]':>8}  kind"]
     for i, m in enumerate(analysis.modes, 1):
-        kind = ("rigid body" if m.rigid_body else "first mode" if m is analysis.first_mode
+        kind = ("rigid body" if m.rigid_body else "shuffle (design) mode" if m is analysis.shuffle_mode
                 else "oscillatory" if m.oscillatory else "real (overdamped)")
         zeta = "" if m.rigid_body else f"{m.damping_ratio:8.4f}"
         lines.append(f"{i:>3}  {m.eigenvalue.real:>12.4f}  {m.eigenvalue.imag:>13.4f}  "

@@ -137,12 +137,17 @@ def _plant_section(spec, no_nonlinear: str | None, figs: Path, sections: list[Se
     analysis = linear.modes()
     rows = []
     for m in analysis.modes:
-        kind = ("rigid body" if m.rigid_body else "first mode" if m is analysis.first_mode
+        kind = ("rigid body" if m.rigid_body else "shuffle (design) mode" if m is analysis.shuffle_mode
                 else "oscillatory" if m.oscillatory else "overdamped")
         rows.append([m.eigenvalue.real, m.eigenvalue.imag, m.damped_frequency_hz,
-                     None if m.rigid_body else m.damping_ratio, kind])
-    sec.table(["Re(s) [1/s]", "Im(s) [rad/s]", "f_d [Hz]", "zeta [-]", "kind"], rows,
-              "Eigenvalues of the state equation (Eq. 31.54)")
+                     None if m.rigid_body else m.damping_ratio,
+                     None if m.rigid_body or m.residue is None else abs(m.residue),
+                     None if m.rigid_body else m.step_amplitude_mps2_per_Nm, kind])
+    sec.table(["Re(s) [1/s]", "Im(s) [rad/s]", "f_d [Hz]", "zeta [-]",
+               "|residue| [m/s³ / N m]", "step amplitude [m/s² / N m]", "kind"], rows,
+              "Eigenvalues of the state equation (Eq. 31.54); residue and step amplitude "
+              "2|r/s| of each mode in engine torque -> vehicle acceleration: filters and "
+              "shapers are designed on the mode with the largest step amplitude")
     if no_nonlinear:
         sec.note(f"No nonlinear section: {no_nonlinear}.")
     if spec.gearbox_ratios:

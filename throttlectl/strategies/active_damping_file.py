@@ -167,11 +167,11 @@ def fast_leads(delay_s: float, sample_time_s: float) -> tuple[int, ...]:
 
 def air_lead_steps(path: TorquePath, plant, sample_time_s: float) -> int:
     """ECU samples by which the air path lags at the shuffle: ``round((D_a + phi / w) / Ts)``
-    with ``phi = atan(w tau)`` the manifold lag's phase at the first mode's damped frequency
+    with ``phi = atan(w tau)`` the manifold lag's phase at the shuffle mode's damped frequency
     ``w`` (``tau`` itself if the plant has no oscillatory mode)."""
     tau = path.time_constant_s
     lead = tau
-    mode = plant.modes().first_mode if plant is not None and tau > 0 else None
+    mode = plant.modes().shuffle_mode if plant is not None and tau > 0 else None
     if mode is not None and mode.damped_frequency_hz > 0:
         w = 2.0 * math.pi * mode.damped_frequency_hz
         lead = math.atan(w * tau) / w

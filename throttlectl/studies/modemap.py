@@ -88,7 +88,7 @@ class ModePoint:
 
 
 def mode_point(plant, gear: int, rpm: float) -> ModePoint:
-    first = plant.modes().first_mode
+    first = plant.modes().shuffle_mode  # the mode designs are made on (largest step amplitude)
     if first is None:
         return ModePoint(gear, rpm, math.nan, math.nan, math.nan)
     return ModePoint(gear, rpm, float(first.natural_frequency_hz),
