@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from throttlectl.evaluation import scores
+from throttlectl.evaluation.shape import P2P_RESOLUTION_MPS2
 from throttlectl.evaluation.demand import (MIN_DEMANDED_CHANGE_MPS2, event_responses,
                                            rigid_body_path)
 from throttlectl.io.bundled import bundled_names
@@ -135,7 +136,8 @@ def test_a_rate_limiter_of_1e_9_never_ranks_first_and_is_unhealthy(tmp_path, cap
     assert main([*argv, "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["results"]
     row = next(r for r in rows if r["controller"] == str(slow))
-    assert row["p2p_seat_accel_mps2"] == pytest.approx(0.0, abs=1e-9)  # what fooled the ranking
+    # What fooled the ranking (0 then; now the resolution bound, never 0).
+    assert row["p2p_seat_accel_mps2"] == pytest.approx(P2P_RESOLUTION_MPS2, abs=1e-12)
     assert rows[0]["controller"] != str(slow) and rows[0]["healthy"]
     assert row["rank"] == len(rows) and row["healthy"] is False
     assert any(p.startswith("delivers_demand") for p in row["health"]["problems"])

@@ -81,8 +81,8 @@ def test_first_order_response_time(tau_s, a0, a_ss):
     a = a0 + (a_ss - a0) * (1 - np.exp(-tau / tau_s))
     s = scores.score_manoeuvre(t, a, a, t_tip_in_s=0.3)
     assert s["response_time_s"] == pytest.approx(tau_s * math.log(10), abs=1e-3)
-    # Monotone response: no oscillation to score.
-    assert s["p2p_seat_accel_mps2"] == 0.0
+    # Monotone response: no oscillation to score; reported as the resolution, never 0.
+    assert s["p2p_seat_accel_mps2"] == scores.P2P_RESOLUTION_MPS2
     assert s["overshoot"] == pytest.approx(0.0, abs=1e-6)
     assert math.isnan(s["decay_ratio"])
     assert math.isnan(s["tip_in_frequency_hz"])
@@ -93,7 +93,7 @@ def test_keys_and_types():
     a = _second_order_step(t, 0.5, 1.0, 0.3, 4.0)
     s = scores.score_manoeuvre(t, a, a, 0.5, 2.0)
     assert tuple(s) == scores.SCORE_KEYS
-    assert len(scores.SCORE_KEYS) == 12
+    assert len(scores.SCORE_KEYS) == 20
     assert all(type(v) is float for v in s.values())
 
 

@@ -34,7 +34,10 @@ Response time
 ``response_time_s`` of an event: the time from the event to the first instant at which the
 (25 Hz low-passed) seat acceleration has covered ``fraction`` (90 %) of the *demanded* change,
 ``a_0 + 0.9 (a_demand - a_0)`` with ``a_0`` the level over the 0.1 s before the event, searched
-until the next event (or the end of the record). Not reached in that time: NaN, and the run does
+from the event plus the torque path's shortest delay (:func:`torque_path_dead_time`: nothing the
+engine does can arrive sooner, so an earlier crossing is an oscillation already under way) until
+the next event (or the end of the record). The pipeline reports no response time (NaN) for an
+unhealthy run (:func:`throttlectl.studies.pipeline.run_case`). Not reached in that time: NaN, and the run does
 not deliver the demand (:func:`throttlectl.evaluation.health.check_delivers_demand`). A demanded
 change below :data:`MIN_DEMANDED_CHANGE_MPS2` has no response time (NaN) and is not checked.
 """
@@ -189,21 +192,58 @@ class EventResponse:
 
 
 def crossing_time(t_s, accel_mps2, t_event_s: float, target: float, direction: float,
-                  t_stop_s: float = math.inf) -> float:
+                  t_stop_s: float = math.inf, dead_time_s: float = 0.0) -> float:
     """Time [s] from ``t_event_s`` to the first sample at or beyond ``target`` in ``direction``
-    (+1 rising, -1 falling), searched in ``t_event_s <= t < t_stop_s``, linearly interpolated
-    between the two samples that bracket it (never before the event). NaN if never reached."""
+    (+1 rising, -1 falling), searched in ``t_event_s + dead_time_s <= t < t_stop_s``, linearly
+    interpolated between the two samples that bracket it (never before ``t_event_s +
+    dead_time_s``). NaN if never reached."""
     t = np.asarray(t_s, dtype=float)
     a = np.asarray(accel_mps2, dtype=float)
-    searched = (t >= t_event_s) & (t < t_stop_s)
+    t_first = t_event_s + max(0.0, dead_time_s)
+    searched = (t >= t_first) & (t < t_stop_s)
     reached = np.flatnonzero(searched & (direction * (a - target) >= 0.0))
     if reached.size == 0:
         return math.nan
     k = reached[0]
     if k == 0 or a[k] == a[k - 1]:
-        return float(max(t[k], t_event_s) - t_event_s)
+        return float(max(t[k], t_first) - t_event_s)
     t_cross = t[k - 1] + (target - a[k - 1]) / (a[k] - a[k - 1]) * (t[k] - t[k - 1])
-    return float(max(t_cross, t_event_s) - t_event_s)
+    return float(max(t_cross, t_first) - t_event_s)
+
+
+def torque_path_dead_time(metadata: Mapping | None) -> float:
+    """The shortest delay [s] of the simulated torque path (``metadata["simulated_torque_path"]``,
+    :meth:`throttlectl.plant.torque_path.TorquePath.to_dict`): the fast path's if it has one,
+    else the air path's; 0 without a record. No response can come sooner."""
+    record = (metadata or {}).get("simulated_torque_path")
+    if not record:
+        return 0.0
+    fast = record.get("fast")
+    delay = fast.get("delay_s") if fast else record.get("delay_s")
+    return float(delay) if delay is not None and math.isfinite(delay) else 0.0
+
+
+def response_time(t_s, accel_mps2, t_event_s: float, level_before: float,
+                  level_steady: float, t_stop_s: float = math.inf,
+                  fraction: float = RESPONSE_FRACTION, dead_time_s: float = 0.0) -> float:
+    """Time [s] from the event to the first crossing of ``a_0 + fraction (a_ss - a_0)``.
+
+    ``level_steady`` is the level the response is measured to: in a scored run the *demanded*
+    acceleration (module docstring), never merely the level reached. Searched in
+    ``t_event_s + dead_time_s <= t < t_stop_s`` (``dead_time_s``: the torque path's shortest
+    delay, :func:`torque_path_dead_time`); the crossing time is linearly interpolated between the
+    two samples that bracket it (:func:`crossing_time`). For a first-order rise
+    ``a_ss (1 - exp(-t/tau))`` and fraction 0.9 this is ``tau ln 10``.
+    NaN if the level is not reached or ``a_ss == a_0``.
+    """
+    from throttlectl.evaluation.comfort import check_uniform_sampling
+
+    step = level_steady - level_before
+    if step == 0.0 or not math.isfinite(step):
+        return math.nan
+    check_uniform_sampling(t_s, acceleration=accel_mps2)
+    return crossing_time(t_s, accel_mps2, t_event_s, level_before + fraction * step,
+                         math.copysign(1.0, step), t_stop_s, dead_time_s)
 
 
 def level_before(t_s, accel_mps2, t_event_s: float) -> float:
@@ -216,8 +256,8 @@ def level_before(t_s, accel_mps2, t_event_s: float) -> float:
 
 
 def event_responses(t_s, accel_mps2, events: Mapping[str, float], demand_Nm, road_load_Nm,
-                    path: RigidBodyPath, fraction: float = RESPONSE_FRACTION
-                    ) -> dict[str, EventResponse]:
+                    path: RigidBodyPath, fraction: float = RESPONSE_FRACTION,
+                    dead_time_s: float = 0.0) -> dict[str, EventResponse]:
     """The answer to each pedal event's demand (see the module docstring).
 
     Parameters
@@ -234,6 +274,9 @@ def event_responses(t_s, accel_mps2, events: Mapping[str, float], demand_Nm, roa
     path : RigidBodyPath
     fraction : float
         Share of the demanded change (0.9).
+    dead_time_s : float
+        The torque path's shortest delay [s] (:func:`torque_path_dead_time`): the crossing is
+        searched from ``t_event + dead_time_s`` on.
     """
     t = np.asarray(t_s, dtype=float)
     a = np.asarray(accel_mps2, dtype=float)
@@ -253,7 +296,8 @@ def event_responses(t_s, accel_mps2, events: Mapping[str, float], demand_Nm, roa
         response, reached = math.nan, math.nan
         if abs(change) >= MIN_DEMANDED_CHANGE_MPS2:
             direction = math.copysign(1.0, change)
-            response = crossing_time(t, a, t_event, before + fraction * change, direction, t_stop)
+            response = crossing_time(t, a, t_event, before + fraction * change, direction, t_stop,
+                                     dead_time_s)
             if in_phase.any():
                 reached = float(np.max(direction * (a[in_phase] - before)) / abs(change))
         out[name] = EventResponse(name, float(t_event), float(t_stop if math.isfinite(t_stop)

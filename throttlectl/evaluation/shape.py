@@ -2,7 +2,8 @@
 
 The peak-to-peak of the first oscillation, the overshoot, the decay ratio and the oscillation
 frequency of one event's phase (see :mod:`throttlectl.evaluation.scores` for the phases and the
-25 Hz low-pass they are computed on). Extrema: local maxima/minima of prominence
+25 Hz low-pass they are computed on). The p2p is read over the first period of the shuffle,
+between crossings of the steady level (:func:`first_oscillation_p2p`); the others from extrema: local maxima/minima of prominence
 >= :data:`PROMINENCE_MPS2` (absolute: the scores are in m/s^2 and a driveline response of
 interest is far larger, while a relative threshold would drift with the step size), their time
 and value refined by a parabola through the sample and its two neighbours.
@@ -18,11 +19,14 @@ import scipy.signal
 from throttlectl.errors import SimulationError
 from throttlectl.evaluation.comfort import check_uniform_sampling
 
-__all__ = ["PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz", "first_oscillation_p2p",
-           "overshoot", "prominent_extrema"]
+__all__ = ["P2P_RESOLUTION_MPS2", "PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz",
+           "first_oscillation_p2p", "level_crossings", "overshoot", "p2p_with_resolution",
+           "prominent_extrema"]
 
-#: Minimum prominence of an extremum [m/s^2].
+#: Minimum prominence of an extremum [m/s^2] (overshoot, decay ratio, frequency; not the p2p).
 PROMINENCE_MPS2 = 1e-3
+#: Smallest peak-to-peak the scores resolve [m/s^2]; smaller ones are reported as this bound.
+P2P_RESOLUTION_MPS2 = 1e-3
 
 
 def prominent_extrema(t_s, accel_mps2, kind: str,
@@ -52,29 +56,73 @@ def prominent_extrema(t_s, accel_mps2, kind: str,
     return t[idx] + delta * dt, sign * (y1 - 0.25 * (y0 - y2) * delta)
 
 
-def first_oscillation_p2p(t_s, accel_mps2, direction: float) -> float:
-    """Peak-to-peak [m/s^2] of the first oscillation of an event's phase.
+def level_crossings(t_s, accel_mps2, level: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] at which a signal crosses ``level``, linearly interpolated, and the direction
+    of each crossing (+1 upwards, -1 downwards).
 
-    For ``direction > 0`` (rising step): value of the first prominent maximum minus that of
-    the next prominent minimum; for ``direction < 0``: first prominent minimum and next
-    maximum, absolute difference. 0.0 if no such pair exists (monotone response).
+    A crossing lies between samples ``k-1`` and ``k`` when ``a - level`` changes from < 0 to
+    >= 0 (upwards) or from >= 0 to < 0 (downwards).
+    """
+    t = np.asarray(t_s, dtype=float)
+    d = np.asarray(accel_mps2, dtype=float) - level
+    above = d >= 0.0
+    k = np.flatnonzero(above[1:] != above[:-1]) + 1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(d[k] != d[k - 1], -d[k - 1] / (d[k] - d[k - 1]), 1.0)
+    return t[k - 1] + frac * (t[k] - t[k - 1]), np.where(above[k], 1.0, -1.0)
+
+
+def first_oscillation_p2p(t_s, accel_mps2, level_steady: float, direction: float) -> float:
+    """Peak-to-peak [m/s^2] of the first oscillation of an event's phase (raw, unbounded below).
+
+    The first period of the shuffle, as Genta & Morello read it off Fig. 31.1: from the first
+    crossing of the steady level ``a_ss`` in the step's direction (upwards for a rising step) to
+    the next crossing in the same direction, one full swing later; the p2p is ``max - min`` of the
+    signal over that window (its end points are ``a_ss`` itself). Without a second crossing the
+    window runs to the end of the phase; a phase that never crosses ``a_ss`` has the window of its
+    whole length. For a second-order step response this is the first peak minus the first trough,
+    ``a_ss (M + M^2)`` with ``M`` the overshoot.
+
+    Continuous in the signal (the window's ends move with the crossings), unlike a search for
+    prominent extrema, which backlash rattles and a 1 mm/s^2 prominence floor fool. Small values
+    are below what the score resolves: :func:`p2p_with_resolution`.
 
     Parameters
     ----------
     t_s, accel_mps2 : array_like
         The phase of the event (uniform time [s], low-passed acceleration [m/s^2]).
+    level_steady : float
+        ``a_ss`` [m/s^2].
     direction : float
         Sign of the step.
     """
-    first, then = ("max", "min") if direction > 0 else ("min", "max")
-    t_first, a_first = prominent_extrema(t_s, accel_mps2, first)
-    t_then, a_then = prominent_extrema(t_s, accel_mps2, then)
-    if t_first.size == 0:
-        return 0.0
-    later = t_then > t_first[0]
-    if not np.any(later):
-        return 0.0
-    return float(abs(a_first[0] - a_then[later][0]))
+    t = np.asarray(t_s, dtype=float)
+    a = np.asarray(accel_mps2, dtype=float)
+    if a.size < 2:
+        return math.nan
+    times, dirs = level_crossings(t, a, level_steady)
+    ours = times[dirs == math.copysign(1.0, direction)]
+    if ours.size == 0:
+        start, stop = t[0], t[-1]
+    else:
+        start, stop = ours[0], (ours[1] if ours.size > 1 else t[-1])
+    inside = a[(t >= start) & (t <= stop)]
+    values = np.concatenate([inside, [level_steady]]) if ours.size else inside
+    return float(np.max(values) - np.min(values))
+
+
+def p2p_with_resolution(p2p_mps2: float, resolution_mps2: float = P2P_RESOLUTION_MPS2) -> float:
+    """The reported p2p: ``max(p2p, resolution)``.
+
+    Below :data:`P2P_RESOLUTION_MPS2` the first oscillation is not resolved (the 25 Hz low-pass's
+    pre-ringing, the driveline's numerical noise and backlash rattles are of that size); it is
+    reported as the resolution itself, an upper bound that tables print as ``"< 0.001"``
+    (:func:`throttlectl.evaluation.scores.format_score`) and ``Scores.below_resolution`` lists.
+    Never 0, and continuous: a p2p falling to the resolution stays there.
+    """
+    if not math.isfinite(p2p_mps2):
+        return p2p_mps2
+    return float(max(p2p_mps2, resolution_mps2))
 
 
 def overshoot(t_s, accel_mps2, level_before: float, level_steady: float) -> float:
@@ -96,16 +144,25 @@ def overshoot(t_s, accel_mps2, level_before: float, level_steady: float) -> floa
 
 
 def decay_ratio(t_s, accel_mps2, level_steady: float, direction: float) -> float:
-    """Decay ratio [-]: ``(a_p2 - a_ss) / (a_p1 - a_ss)`` of the first two prominent extrema
-    in the step's direction (maxima for a rising step).
+    """Decay ratio [-]: ``(a_p2 - a_ss) / (a_p1 - a_ss)`` of two successive peaks of the same
+    sign: the first two prominent extrema in the step's direction (maxima for a rising step), both
+    beyond ``a_ss`` in that direction, with a prominent extremum of the other kind between them.
 
-    For a second-order step response this is ``exp(-2 pi zeta / sqrt(1 - zeta^2))``.
-    NaN if fewer than two such extrema.
+    For a second-order step response this is ``exp(-2 pi zeta / sqrt(1 - zeta^2))``. NaN
+    otherwise (fewer than two such peaks, or one of them short of ``a_ss``): never negative.
     """
-    _, a_pk = prominent_extrema(t_s, accel_mps2, "max" if direction > 0 else "min")
-    if a_pk.size < 2 or a_pk[0] == level_steady:
+    first, other = ("max", "min") if direction > 0 else ("min", "max")
+    t_pk, a_pk = prominent_extrema(t_s, accel_mps2, first)
+    if a_pk.size < 2:
         return math.nan
-    return float((a_pk[1] - level_steady) / (a_pk[0] - level_steady))
+    sign = math.copysign(1.0, direction)
+    e1, e2 = sign * (a_pk[0] - level_steady), sign * (a_pk[1] - level_steady)
+    if not (e1 > 0.0 and e2 > 0.0):
+        return math.nan
+    t_other, _ = prominent_extrema(t_s, accel_mps2, other)
+    if not np.any((t_other > t_pk[0]) & (t_other < t_pk[1])):
+        return math.nan
+    return float(e2 / e1)
 
 
 def dominant_frequency_hz(t_s, accel_mps2) -> float:
