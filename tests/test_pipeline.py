@@ -65,6 +65,8 @@ def test_run_case_reproduces_the_hand_wiring(plant, gear, rpm, controller, manoe
     assert set(res.scores) == set(ref_scores) == set(SCORE_KEYS)
     for key, value in ref_scores.items():
         got = res.scores[key]
+        if key == "response_time_s" and not res.health.healthy:
+            value = math.nan  # the pipeline reports no response time for an unhealthy run
         assert (math.isnan(got) and math.isnan(value)) or got == pytest.approx(value, rel=1e-12,
                                                                                  abs=1e-15)
     np.testing.assert_array_equal(res.signals["engine_torque_Nm"], ref.signals["engine_torque_Nm"])
@@ -87,7 +89,8 @@ def test_the_run_record_is_passive_and_diagnostics_are_not_scores(ex31_1, tmp_pa
     assert dict(again) == pytest.approx(dict(res.scores), nan_ok=True)
     out = res.save(tmp_path / "run")
     saved = json.loads((out / "scores.json").read_text())
-    assert set(saved) == {"scores", "health", "responses", "diagnostics", "events", "metadata"}
+    assert set(saved) == {"scores", "scores_below_resolution", "health", "responses",
+                          "diagnostics", "events", "metadata"}
     assert set(saved["scores"]) == set(SCORE_KEYS)
     assert saved["diagnostics"]["solver_failures"] == res.diagnostics["solver_failures"]
     assert saved["metadata"]["design"]["first_mode_hz"] == pytest.approx(

@@ -67,7 +67,7 @@ def test_scheduled_notch_beats_the_fixed_one_in_first_gear(spec):
     # Fixed notch designed in gear 2 at 1500 rpm (5.67 Hz) against the scheduled one on gear 1's
     # 3.33 Hz mode. Measured on tip_in_tip_out (1 s hold, lag-and-delay actuator):
     # p2p 1.252 (fixed) vs 0.0445 (scheduled) m/s^2, ratio 28; unfiltered 1.996.
-    res = fixed_vs_scheduled.fixed_vs_scheduled(spec, "notch", [1, 2], [1500.0])
+    res = fixed_vs_scheduled.fixed_vs_scheduled(spec, "notch", [1, 2], [1500.0], comfort=P2P)
     g1 = res.case(1, 1500.0)
     assert g1.scheduled[P2P] * 10.0 < g1.fixed[P2P]  # stated margin: a factor 10
     assert g1.ratio > 10.0

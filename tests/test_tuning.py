@@ -43,7 +43,7 @@ def _simulate_table(plant, table):
 
 
 def test_tuned_lowpass_meets_response_limit_and_beats_a_fine_scan(ex31_1, lowpass_fine):
-    res = tuning.tune(ex31_1, "lowpass1", max_response_time_s=0.2)
+    res = tuning.tune(ex31_1, "lowpass1", P2P, max_response_time_s=0.2)
     assert res.parameter == "cutoff_hz" and res.objective == P2P and res.constraint == RT
     assert res.response_time_s <= 0.2
     assert 0.2 <= res.value <= 20.0
@@ -61,7 +61,7 @@ def test_tuned_lowpass_meets_response_limit_and_beats_a_fine_scan(ex31_1, lowpas
 def test_reverse_problem_lowpass_for_a_90_percent_cut_is_over_2x_slower(ex31_1, p2p_none,
                                                                          lowpass_fine):
     limit = 0.1 * p2p_none
-    res = tuning.tune(ex31_1, "lowpass1", max_comfort=limit)
+    res = tuning.tune(ex31_1, "lowpass1", P2P, max_comfort=limit)
     assert res.objective == RT and res.constraint == P2P
     assert res.comfort <= limit
     fine = _best(lowpass_fine, RT, P2P, limit)
@@ -74,7 +74,7 @@ def test_reverse_problem_lowpass_for_a_90_percent_cut_is_over_2x_slower(ex31_1, 
 
 
 def test_shaper_frequency_scale_optimum_is_interior_and_near_the_mode(ex31_1):
-    res = tuning.tune(ex31_1, "zv", max_response_time_s=0.2)
+    res = tuning.tune(ex31_1, "zv", P2P, max_response_time_s=0.2)
     assert res.response_time_s <= 0.2
     assert abs(res.value - 1.0) < 0.05  # measured 1.010
     scan = [p for p in res.points if p.stage == "scan"]
@@ -99,8 +99,8 @@ def test_infeasible_limits_name_the_best_achievable_value(ex31_1):
                                               r"is 0\.04\d* at pole_damping = 0\.05"):
         tuning.tune(ex31_1, "notch", max_response_time_s=0.01)
     with pytest.raises(SimulationError, match=r"p2p_seat_accel_mps2 <= 1e-06; the best "
-                                              r"achievable is 0\.00\d+ at frequency_scale"):
-        tuning.tune(ex31_1, "zv", max_comfort=1e-6)
+                                              r"achievable is 0\.0\d+ at frequency_scale"):
+        tuning.tune(ex31_1, "zv", P2P, max_comfort=1e-6)
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -143,7 +143,7 @@ def test_non_dominated_is_exactly_the_pareto_set(points):
 
 
 def test_pareto_fronts_are_non_dominated_and_plotted(ex31_1, tmp_path):
-    res = pareto.pareto_front(ex31_1, ["lowpass1", "notch", "zv"], points=9)
+    res = pareto.pareto_front(ex31_1, ["lowpass1", "notch", "zv"], P2P, points=9)
     for name, ff in res.families.items():
         assert len(ff.points) == 9 and ff.front
         pts = [(rt, c) for rt, c, _ in ff.points]
@@ -187,7 +187,7 @@ def _run(command, argv):
 
 def test_cli_tune_json_and_out(tmp_path, ex31_1):
     out = tmp_path / "tuned"
-    data = _run("tune", ["genta_ex31_1", "--family", "lowpass1", "--max-comfort", "0.5",
+    data = _run("tune", ["genta_ex31_1", "--family", "lowpass1", "--comfort", P2P, "--max-comfort", "0.5",
                          "--scan", "9", "--json", "--out", str(out)])
     json.dumps(data, allow_nan=False)
     assert data["family"] == "lowpass1" and data["scores"][P2P] <= 0.5

@@ -165,8 +165,10 @@ def format_scores(result, out=None) -> str:
     if result.health is not None:
         lines.append(f"  health: {'ok' if result.health.healthy else 'UNHEALTHY: '}"
                      f"{'' if result.health.healthy else result.health.summary()}")
+    from throttlectl.evaluation.scores import format_score
+
     for key, value in result.scores.items():
-        lines.append(f"  {key:<30} {_number(value)}")
+        lines.append(f"  {key:<30} {format_score(key, value)}")
     for key, value in result.diagnostics.items():
         lines.append(f"  diagnostic {key:<19} {_number(value)}")
     for key, value in result.events.items():

@@ -52,7 +52,9 @@ class SimulationResult:
         ``ignored_fast_requests`` (fast requests on a torque path without a fast path),
         ``rigid_body_path`` (the settled vehicle acceleration per N m of engine torque and of
         road load, :class:`~throttlectl.evaluation.demand.RigidBodyPath`; None without a
-        vehicle): what the scores measure the demanded acceleration with, sensor seed, sample
+        vehicle): what the scores measure the demanded acceleration with, ``first_mode_hz``
+        (damped frequency of the linear plant's first mode, None if it has none: the period
+        the p2p score spans), sensor seed, sample
         times, package versions.
     diagnostics : dict
         What the strategy reports about its own run (``diagnostics()``, if it has one): solver
@@ -122,6 +124,7 @@ class SimulationResult:
             "manoeuvre_parameters": dict(manoeuvre.parameters),
             **torque_path_metadata(strategy, torque_path),
             "rigid_body_path": _rigid_body_record(plant),
+            "first_mode_hz": _first_mode_hz(plant),
             "ignored_fast_requests": int(ignored_fast_requests),
             "sensors": asdict(settings.sensors),
             "seed": settings.sensors.seed,
@@ -176,6 +179,14 @@ def _rigid_body_record(plant) -> dict | None:
 
     path = rigid_body_path(plant) if hasattr(plant, "control_oriented") else None
     return path.to_dict() if path is not None else None
+
+
+def _first_mode_hz(plant) -> float | None:
+    """Damped frequency [Hz] of the linear plant's first torsional mode (the shuffle the p2p
+    score's window spans, :func:`throttlectl.evaluation.shape.first_oscillation_p2p`)."""
+    modes = getattr(plant, "modes", None)
+    first = modes().first_mode if callable(modes) else None
+    return float(first.damped_frequency_hz) if first is not None else None
 
 
 def timeseries_csv(t_s: np.ndarray, signals: dict[str, np.ndarray]) -> str:

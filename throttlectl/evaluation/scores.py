@@ -196,7 +196,8 @@ def score_manoeuvre(t_s, seat_accel_mps2, back_accel_mps2, t_tip_in_s: float | N
                     steady_window_s: float = 0.4,
                     demanded_mps2: float | None = None,
                     reference: tuple | None = None,
-                    dead_time_s: float = 0.0) -> dict[str, float]:
+                    dead_time_s: float = 0.0,
+                    shuffle_period_s: float | None = None) -> dict[str, float]:
     """All comfort scores of a tip-in, a tip-in followed by a tip-out, or a tip-out.
 
     Parameters
@@ -229,6 +230,9 @@ def score_manoeuvre(t_s, seat_accel_mps2, back_accel_mps2, t_tip_in_s: float | N
     dead_time_s : float
         The torque path's shortest delay [s]: the response time is searched from the tip-in plus
         this (:func:`throttlectl.evaluation.demand.torque_path_dead_time`).
+    shuffle_period_s : float, optional
+        Period of the plant's first mode [s]: bounds the p2p window
+        (:func:`~throttlectl.evaluation.shape.first_oscillation_p2p`).
 
     Returns
     -------
@@ -282,9 +286,10 @@ def score_manoeuvre(t_s, seat_accel_mps2, back_accel_mps2, t_tip_in_s: float | N
         ph_back = _phase(t, lp_back, label, start, stop, t_end, steady_window_s)
         key_seat, key_back = P2P_BY_EVENT[label]
         scores[key_seat] = p2p_with_resolution(
-            first_oscillation_p2p(ph.t, ph.a, ph.steady, ph.direction))
+            first_oscillation_p2p(ph.t, ph.a, ph.steady, ph.direction, shuffle_period_s))
         scores[key_back] = p2p_with_resolution(
-            first_oscillation_p2p(ph_back.t, ph_back.a, ph_back.steady, ph_back.direction))
+            first_oscillation_p2p(ph_back.t, ph_back.a, ph_back.steady, ph_back.direction,
+                                  shuffle_period_s))
         freq = dominant_frequency_hz(ph.t, ph.a)
         if label == "tip-in":
             scores["tip_in_frequency_hz"] = freq
@@ -380,7 +385,7 @@ def score(result, seat=None) -> Scores:
         the reference response ``signals["torque_demand_Nm"]``, ``signals["drag_torque_Nm"]``
         and ``metadata["rigid_body_path"]`` (:mod:`throttlectl.evaluation.demand`,
         :mod:`throttlectl.evaluation.residual`), for the response time's dead time
-        ``metadata["simulated_torque_path"]``.
+        ``metadata["simulated_torque_path"]``, for the p2p window ``metadata["first_mode_hz"]``.
     seat : SeatModel, optional
         Body/seat transfer functions (:mod:`throttlectl.evaluation.seat`); default
         :meth:`~throttlectl.evaluation.seat.SeatModel.default`.
@@ -421,6 +426,8 @@ def score(result, seat=None) -> Scores:
         reference = seat_accelerations(result.t_s, reference_vehicle_accel(path, demand, load),
                                        model)
     demanded = responses["tip_in"].demanded_mps2 if "tip_in" in responses else None
+    first_hz = result.metadata.get("first_mode_hz")
     values = score_manoeuvre(result.t_s, seat_acc, back, t_in, t_out, demanded_mps2=demanded,
-                             reference=reference, dead_time_s=dead_time)
+                             reference=reference, dead_time_s=dead_time,
+                             shuffle_period_s=1.0 / first_hz if first_hz else None)
     return Scores(values, seat_signals, responses)

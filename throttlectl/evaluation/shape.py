@@ -19,7 +19,7 @@ import scipy.signal
 from throttlectl.errors import SimulationError
 from throttlectl.evaluation.comfort import check_uniform_sampling
 
-__all__ = ["P2P_RESOLUTION_MPS2", "PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz",
+__all__ = ["P2P_RESOLUTION_MPS2", "P2P_WINDOW_PERIODS", "PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz",
            "first_oscillation_p2p", "level_crossings", "overshoot", "p2p_with_resolution",
            "prominent_extrema"]
 
@@ -72,15 +72,24 @@ def level_crossings(t_s, accel_mps2, level: float) -> tuple[np.ndarray, np.ndarr
     return t[k - 1] + frac * (t[k] - t[k - 1]), np.where(above[k], 1.0, -1.0)
 
 
-def first_oscillation_p2p(t_s, accel_mps2, level_steady: float, direction: float) -> float:
+#: The p2p window spans at most this many periods of the plant's first mode: the drive and coast
+#: stages of a driveline with backlash differ in frequency (5.66 vs 4.30 Hz on
+#: ``genta_ex31_1_nonlinear``: 1.32 periods of the linear mode), so one period would cut the coast
+#: swing short, while no bound lets a slow drift after a well-damped response count.
+P2P_WINDOW_PERIODS = 1.5
+
+
+def first_oscillation_p2p(t_s, accel_mps2, level_steady: float, direction: float,
+                          period_s: float | None = None) -> float:
     """Peak-to-peak [m/s^2] of the first oscillation of an event's phase (raw, unbounded below).
 
     The first period of the shuffle, as Genta & Morello read it off Fig. 31.1: from the first
     crossing of the steady level ``a_ss`` in the step's direction (upwards for a rising step) to
     the next crossing in the same direction, one full swing later; the p2p is ``max - min`` of the
-    signal over that window (its end points are ``a_ss`` itself). Without a second crossing the
-    window runs to the end of the phase; a phase that never crosses ``a_ss`` has the window of its
-    whole length. For a second-order step response this is the first peak minus the first trough,
+    signal over that window (its end points are ``a_ss`` itself). The window ends at most
+    :data:`P2P_WINDOW_PERIODS` x ``period_s`` after its start (if given), and without a second
+    crossing at that bound or the end of the phase; a phase that never crosses ``a_ss`` is
+    measured from its start. For a second-order step response this is the first peak minus the first trough,
     ``a_ss (M + M^2)`` with ``M`` the overshoot.
 
     Continuous in the signal (the window's ends move with the crossings), unlike a search for
@@ -95,6 +104,8 @@ def first_oscillation_p2p(t_s, accel_mps2, level_steady: float, direction: float
         ``a_ss`` [m/s^2].
     direction : float
         Sign of the step.
+    period_s : float, optional
+        Period of the plant's first mode [s] (``metadata["first_mode_hz"]`` of a run).
     """
     t = np.asarray(t_s, dtype=float)
     a = np.asarray(accel_mps2, dtype=float)
@@ -102,10 +113,10 @@ def first_oscillation_p2p(t_s, accel_mps2, level_steady: float, direction: float
         return math.nan
     times, dirs = level_crossings(t, a, level_steady)
     ours = times[dirs == math.copysign(1.0, direction)]
-    if ours.size == 0:
-        start, stop = t[0], t[-1]
-    else:
-        start, stop = ours[0], (ours[1] if ours.size > 1 else t[-1])
+    start = ours[0] if ours.size else t[0]
+    stop = ours[1] if ours.size > 1 else t[-1]
+    if period_s is not None and math.isfinite(period_s) and period_s > 0:
+        stop = min(stop, start + P2P_WINDOW_PERIODS * period_s)
     inside = a[(t >= start) & (t <= stop)]
     values = np.concatenate([inside, [level_steady]]) if ours.size else inside
     return float(np.max(values) - np.min(values))

@@ -156,6 +156,8 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
     does not wash out the others); a cell whose strategy was designed on another torque path
     (``torque_path_mismatch``) is marked '≠'. The legend below the maps says so.
     """
+    from throttlectl.evaluation.scores import format_score
+
     import numpy as np
     from matplotlib.patches import Rectangle
 
@@ -202,7 +204,7 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
             for i in range(len(gears)):
                 for j in range(len(rpms)):
                     v = grids[c][i, j]
-                    text = "n/a" if not np.isfinite(v) else f"{v:.3g}"
+                    text = format_score(score, v, digits=3)
                     if sick[c][i, j]:
                         ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False,
                                                hatch="xx", edgecolor="#d08080", lw=0))

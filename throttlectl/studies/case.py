@@ -151,10 +151,12 @@ class CaseResult:
         return timeseries_csv(self.t_s, self.signals)
 
     def to_json(self) -> dict:
-        """``scores``, ``health`` (``{"healthy", "problems", "checks"}``), ``responses`` (each
-        event's demanded acceleration and response), ``diagnostics``, ``events`` and
-        ``metadata`` (nan -> null)."""
+        """``scores``, ``scores_below_resolution`` (the p2p keys whose value is the resolution
+        bound, i.e. "< 0.001": :attr:`Scores.below_resolution`), ``health`` (``{"healthy",
+        "problems", "checks"}``), ``responses`` (each event's demanded acceleration and response),
+        ``diagnostics``, ``events`` and ``metadata`` (nan -> null)."""
         return {"scores": json_numbers(self.scores),
+                "scores_below_resolution": list(self.scores.below_resolution),
                 "health": self.health.to_dict() if self.health is not None else None,
                 "responses": {k: r.to_dict() for k, r in self.scores.responses.items()},
                 "diagnostics": json_numbers(self.diagnostics),

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from throttlectl.errors import SimulationError, ThrottlectlError
+from throttlectl.evaluation.scores import format_score
 from throttlectl.io.atomic import atomic_directory
 from throttlectl.io.provenance import json_numbers
 from throttlectl.io.tables import rows_to_csv
@@ -20,7 +21,8 @@ from throttlectl.studies import pipeline, ranking
 from throttlectl.studies.case import Case
 
 DEFAULT_RANK_KEY = "p2p_seat_accel_mps2"
-TABLE_KEYS = ("p2p_seat_accel_mps2", "p2p_seat_accel_tip_out_mps2", "iso_wd_rms_mps2",
+TABLE_KEYS = ("p2p_seat_accel_mps2", "p2p_seat_accel_tip_out_mps2", "residual_wd_rms_mps2",
+              "residual_wd_rms_tip_out_mps2", "iso_wd_rms_mps2",
               "vdv_mps175", "peak_jerk_mps3", "overshoot", "response_time_s")
 
 
@@ -67,6 +69,8 @@ class Comparison:
             meta = res.result.metadata
             rows.append({"controller": name, "rank": i, "healthy": res.healthy,
                          **json_numbers(res.scores),
+                         "scores_below_resolution": list(getattr(res.scores, "below_resolution",
+                                                                 [])),
                          "health": res.health.to_dict() if res.health is not None else None,
                          "torque_path_mismatch": res.torque_path_mismatch,
                          "design_torque_path": meta.get("design_torque_path"),
@@ -91,7 +95,7 @@ class Comparison:
                 + "  ".join(f"{_short(k):>12}" for k in keys))
         lines = [head]
         for i, (name, res) in enumerate(ranked, 1):
-            cells = "  ".join(f"{_fmt(res.scores.get(k)):>12}" for k in keys)
+            cells = "  ".join(f"{format_score(k, res.scores.get(k)):>12}" for k in keys)
             lines.append(f"{i:>2}  {ranking.marks(res):<2} {name:<{width}}  "
                          f"{labels[name]:<{hwidth}}  {cells}")
         legend = f"(ranked by {self.rank_key}"
@@ -200,17 +204,14 @@ def compare(plant, controllers: Sequence, manoeuvre="ex31_1", settings=None,
     return Comparison(usable, results, rank_key, meta, skipped)
 
 
-def _fmt(v) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "n/a"
-    return f"{v:.4g}"
-
-
 SHORT = {"p2p_seat_accel_mps2": "p2p in", "p2p_seat_accel_tip_out_mps2": "p2p out",
+         "residual_wd_rms_mps2": "resid in", "residual_wd_rms_tip_out_mps2": "resid out",
+         "p2p_seat_back_mps2": "p2p back",
          "iso_wd_rms_mps2": "Wd rms", "iso_wc_rms_mps2": "Wc rms", "vdv_mps175": "VDV",
          "mtvv_mps2": "MTVV", "peak_jerk_mps3": "max jerk", "overshoot": "overshoot",
          "response_time_s": "t_resp [s]"}
-UNITS_LINE = ("p2p, rms, MTVV in m/s^2; VDV in m/s^1.75; jerk in m/s^3; overshoot as a fraction")
+UNITS_LINE = ("p2p, rms, resid (Wd r.m.s. of the residual vibration), MTVV in m/s^2; VDV in "
+              "m/s^1.75; jerk in m/s^3; overshoot as a fraction; p2p '< 0.001': below resolution")
 
 
 def _short(key: str) -> str:

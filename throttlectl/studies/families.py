@@ -31,10 +31,15 @@ from throttlectl.studies import pipeline
 from throttlectl.studies.case import Case
 
 RESPONSE_KEY = "response_time_s"
-COMFORT_KEYS = ("p2p_seat_accel_mps2", "iso_wd_rms_mps2", "p2p_seat_accel_tip_out_mps2",
-                "vdv_mps175", "mtvv_mps2")
+COMFORT_KEYS = ("residual_wd_rms_mps2", "residual_vdv_mps175", "residual_wd_rms_tip_out_mps2",
+                "residual_vdv_tip_out_mps175", "residual_wc_rms_mps2",
+                "residual_wc_rms_tip_out_mps2", "p2p_seat_accel_mps2", "iso_wd_rms_mps2",
+                "p2p_seat_accel_tip_out_mps2", "p2p_seat_back_mps2", "vdv_mps175", "mtvv_mps2")
 """Score keys accepted as the comfort measure (lower is better)."""
-DEFAULT_COMFORT = "p2p_seat_accel_mps2"
+DEFAULT_COMFORT = "residual_wd_rms_mps2"
+"""The default objective of ``tune``, ``pareto`` and ``schedule``: the Wd r.m.s. of the seat's
+deviation from the rigid-car reference after the tip-in (:mod:`throttlectl.evaluation.residual`),
+continuous in every design parameter and penalising shuffle and lag alike."""
 
 
 @dataclass(frozen=True)

@@ -21,15 +21,16 @@ from pathlib import Path
 from typing import Any
 
 from throttlectl.errors import SimulationError
+from throttlectl.evaluation.scores import format_score
 from throttlectl.io.provenance import json_number, json_numbers
 from throttlectl.studies import pipeline
 from throttlectl.studies.case import Case
+from throttlectl.studies.families import DEFAULT_COMFORT
 from throttlectl.studies.modemap import check_gears, check_rpms, mode_point
 from throttlectl.studies.scheduling import Schedule, design_table, save_schedule, schedule
 
 DEFAULT_NOMINAL = (2, 1500.0)
-DEFAULT_COMFORT = "p2p_seat_accel_mps2"
-REPORT_KEYS = ("p2p_seat_accel_mps2", "iso_wd_rms_mps2", "response_time_s")
+REPORT_KEYS = ("residual_wd_rms_mps2", "p2p_seat_accel_mps2", "iso_wd_rms_mps2", "response_time_s")
 
 
 def default_manoeuvre():
@@ -142,7 +143,8 @@ class FixedVsScheduled:
         for c in self.cases:
             ratio = "inf" if math.isinf(c.ratio) else f"{c.ratio:.3g}"
             lines.append(f"{c.gear:>4} {c.engine_speed_rpm:>6.0f} {c.natural_frequency_hz:>8.3f} "
-                         f"{c.none[k]:>9.4g} {c.fixed[k]:>9.4g} {c.scheduled[k]:>9.4g} "
+                         f"{format_score(k, c.none[k]):>9} {format_score(k, c.fixed[k]):>9} "
+                         f"{format_score(k, c.scheduled[k]):>9} "
                          f"{ratio:>9} {c.lost_cut:>8.1%} {c.fixed['response_time_s']:>9.4g} "
                          f"{c.scheduled['response_time_s']:>9.4g}")
         return "\n".join(lines)

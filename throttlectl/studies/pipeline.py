@@ -135,6 +135,14 @@ def run_case(case: Case | PreparedCase) -> CaseResult:
         The passive record of the run, its :class:`~throttlectl.evaluation.scores.Scores`
         (none if ``settings.score`` is off), the strategy's diagnostics and the run's
         :class:`~throttlectl.evaluation.health.RunHealth` (:func:`run_health_of`).
+
+    Notes
+    -----
+    Health is known only after scoring (it reads each event's response), so the pipeline settles
+    the one score that depends on it here: an unhealthy run has no ``response_time_s`` (NaN). A
+    limit cycle or a run that never delivers the demand crosses the 90 % level by accident, and
+    that crossing is not a response time; the other scores stay, so that tables still show how
+    bad the run is. ``Scores.responses`` (each event's crossing) are kept as measured.
     """
     from throttlectl.evaluation.scores import Scores, score
     from throttlectl.sim.loop import simulate
@@ -145,9 +153,11 @@ def run_case(case: Case | PreparedCase) -> CaseResult:
                       settings)
     scores = (score(result, getattr(settings, "seat", None)) if getattr(settings, "score", True)
               else Scores())
+    health = run_health_of(result, scores, prepared.case.manoeuvre, prepared.point)
+    if not health.healthy and "response_time_s" in scores:
+        scores = scores.with_values(response_time_s=math.nan)
     return CaseResult(prepared.case, result, scores, dict(result.diagnostics),
-                      design_record(prepared.design), prepared.strategy,
-                      run_health_of(result, scores, prepared.case.manoeuvre, prepared.point))
+                      design_record(prepared.design), prepared.strategy, health)
 
 
 def run_health_of(result, scores, manoeuvre, point: PlantPoint):
