@@ -2,8 +2,8 @@
 
 The peak-to-peak of the first oscillation, the overshoot, the decay ratio and the oscillation
 frequency of one event's phase (see :mod:`throttlectl.evaluation.scores` for the phases and the
-25 Hz low-pass they are computed on). The p2p is read over the first period of the shuffle,
-between crossings of the steady level (:func:`first_oscillation_p2p`); the others from extrema: local maxima/minima of prominence
+25 Hz low-pass they are computed on). The p2p is the largest swing against the step within the
+first shuffle period (:func:`first_oscillation_p2p`); the others are read from extrema: local maxima/minima of prominence
 >= :data:`PROMINENCE_MPS2` (absolute: the scores are in m/s^2 and a driveline response of
 interest is far larger, while a relative threshold would drift with the step size), their time
 and value refined by a parabola through the sample and its two neighbours.
@@ -20,7 +20,7 @@ from throttlectl.errors import SimulationError
 from throttlectl.evaluation.comfort import check_uniform_sampling
 
 __all__ = ["P2P_RESOLUTION_MPS2", "P2P_WINDOW_PERIODS", "PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz",
-           "first_oscillation_p2p", "level_crossings", "overshoot", "p2p_with_resolution",
+           "first_oscillation_p2p", "overshoot", "p2p_with_resolution",
            "prominent_extrema"]
 
 #: Minimum prominence of an extremum [m/s^2] (overshoot, decay ratio, frequency; not the p2p).
@@ -56,70 +56,52 @@ def prominent_extrema(t_s, accel_mps2, kind: str,
     return t[idx] + delta * dt, sign * (y1 - 0.25 * (y0 - y2) * delta)
 
 
-def level_crossings(t_s, accel_mps2, level: float) -> tuple[np.ndarray, np.ndarray]:
-    """Times [s] at which a signal crosses ``level``, linearly interpolated, and the direction
-    of each crossing (+1 upwards, -1 downwards).
-
-    A crossing lies between samples ``k-1`` and ``k`` when ``a - level`` changes from < 0 to
-    >= 0 (upwards) or from >= 0 to < 0 (downwards).
-    """
-    t = np.asarray(t_s, dtype=float)
-    d = np.asarray(accel_mps2, dtype=float) - level
-    above = d >= 0.0
-    k = np.flatnonzero(above[1:] != above[:-1]) + 1
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(d[k] != d[k - 1], -d[k - 1] / (d[k] - d[k - 1]), 1.0)
-    return t[k - 1] + frac * (t[k] - t[k - 1]), np.where(above[k], 1.0, -1.0)
-
-
-#: The p2p window spans at most this many periods of the plant's first mode: the drive and coast
-#: stages of a driveline with backlash differ in frequency (5.66 vs 4.30 Hz on
-#: ``genta_ex31_1_nonlinear``: 1.32 periods of the linear mode), so one period would cut the coast
-#: swing short, while no bound lets a slow drift after a well-damped response count.
+#: The p2p window spans this many periods of the plant's first mode from the half-step crossing.
+#: A lightly damped second-order step response crosses half its step T/6 after the step, peaks
+#: T/3 and bottoms out 5T/6 after that crossing; the coast stage of a driveline with backlash is
+#: slower than the linear plant's first mode (4.30 vs 5.66 Hz on ``genta_ex31_1_nonlinear``: 1.32
+#: periods, so its first trough comes 1.1 linear periods after the crossing). 1.5 periods hold the
+#: first swing of either stage and stop a slow drift long after it from counting.
 P2P_WINDOW_PERIODS = 1.5
 
 
-def first_oscillation_p2p(t_s, accel_mps2, level_steady: float, direction: float,
+def first_oscillation_p2p(t_s, accel_mps2, direction: float,
                           period_s: float | None = None) -> float:
     """Peak-to-peak [m/s^2] of the first oscillation of an event's phase (raw, unbounded below).
 
-    The first period of the shuffle, as Genta & Morello read it off Fig. 31.1: from the first
-    crossing of the steady level ``a_ss`` in the step's direction (upwards for a rising step) to
-    the next crossing in the same direction, one full swing later; the p2p is ``max - min`` of the
-    signal over that window (its end points are ``a_ss`` itself). The window ends at most
-    :data:`P2P_WINDOW_PERIODS` x ``period_s`` after its start (if given), and without a second
-    crossing at that bound or the end of the phase; a phase that never crosses ``a_ss`` is
-    measured from its start. For a second-order step response this is the first peak minus the first trough,
-    ``a_ss (M + M^2)`` with ``M`` the overshoot.
+    The first swing of the shuffle as Genta & Morello read it off Fig. 31.1 (first peak minus
+    the trough after it), measured as the largest *fall* of the signal within the window for a
+    rising step (the largest rise for a falling one)::
 
-    Continuous in the signal (the window's ends move with the crossings), unlike a search for
-    prominent extrema, which backlash rattles and a 1 mm/s^2 prominence floor fool. Small values
-    are below what the score resolves: :func:`p2p_with_resolution`.
+        p2p = max over t1 <= t2 in W of  direction * (a(t1) - a(t2))
+
+    so that the rise itself does not count. The window ``W`` starts where the phase starts (the
+    scores start a phase where the signal has covered half its step) and lasts
+    :data:`P2P_WINDOW_PERIODS` x ``period_s`` (the whole phase without ``period_s``). For a
+    second-order step response this is ``a_ss (M + M^2)`` with ``M`` the overshoot; for a
+    monotone response it is 0.
+
+    Continuous in the signal (a supremum over a window whose ends move continuously), unlike a
+    search for prominent extrema, which backlash rattles and a 1 mm/s^2 prominence floor fool,
+    or a window between crossings of the steady level, which jumps when a peak grazes it. Small
+    values are below what the score resolves: :func:`p2p_with_resolution`.
 
     Parameters
     ----------
     t_s, accel_mps2 : array_like
         The phase of the event (uniform time [s], low-passed acceleration [m/s^2]).
-    level_steady : float
-        ``a_ss`` [m/s^2].
     direction : float
         Sign of the step.
     period_s : float, optional
         Period of the plant's first mode [s] (``metadata["first_mode_hz"]`` of a run).
     """
     t = np.asarray(t_s, dtype=float)
-    a = np.asarray(accel_mps2, dtype=float)
+    a = math.copysign(1.0, direction) * np.asarray(accel_mps2, dtype=float)
     if a.size < 2:
         return math.nan
-    times, dirs = level_crossings(t, a, level_steady)
-    ours = times[dirs == math.copysign(1.0, direction)]
-    start = ours[0] if ours.size else t[0]
-    stop = ours[1] if ours.size > 1 else t[-1]
     if period_s is not None and math.isfinite(period_s) and period_s > 0:
-        stop = min(stop, start + P2P_WINDOW_PERIODS * period_s)
-    inside = a[(t >= start) & (t <= stop)]
-    values = np.concatenate([inside, [level_steady]]) if ours.size else inside
-    return float(np.max(values) - np.min(values))
+        a = a[t <= t[0] + P2P_WINDOW_PERIODS * period_s]
+    return float(np.max(np.maximum.accumulate(a) - a))
 
 
 def p2p_with_resolution(p2p_mps2: float, resolution_mps2: float = P2P_RESOLUTION_MPS2) -> float:
