@@ -60,9 +60,9 @@ def test_event_residual_against_direct_integration(name, f_hz, zeta):
     seat = reference + 0.37 + _damped_sine(t - t_event, amplitude, f_hz, zeta)
     rms, vdv = residual.event_residual(t, seat, reference, t_event, t_stop, name)
     ref_rms, ref_vdv = _independent(t_event, t_stop, amplitude, f_hz, zeta, name)
-    # Tustin at 1 kHz against the continuous weighting: within 1 % below 15 Hz.
-    assert rms == pytest.approx(ref_rms, rel=0.01)
-    assert vdv == pytest.approx(ref_vdv, rel=0.01)
+    # Tustin at 1 kHz against the continuous weighting: measured within 5e-4 up to 12 Hz.
+    assert rms == pytest.approx(ref_rms, rel=2e-3)
+    assert vdv == pytest.approx(ref_vdv, rel=2e-3)
 
 
 def test_no_deviation_no_residual_and_offsets_do_not_count():
