@@ -263,3 +263,81 @@ def test_late_rise_is_not_mistaken_for_pre_ringing():
     first_trough = 0.9 * (1 - np.exp(-2 * zeta * np.pi / np.sqrt(1 - zeta**2)))
     assert result["p2p_seat_accel_mps2"] == pytest.approx(first_peak - first_trough, rel=0.01)
     assert result["tip_in_frequency_hz"] == pytest.approx(wd / (2 * np.pi), rel=0.01)
+
+
+# ---- issue 11 item 4: scores without artefacts ---------------------------------------------
+def _spline_response(t, t0, knots):
+    """A smooth response through ``(time after t0, value)`` knots, its extrema at the knots
+    (PCHIP: monotone between knots)."""
+    import scipy.interpolate
+
+    x, y = zip(*knots)
+    f = scipy.interpolate.PchipInterpolator(x, y)
+    tau = np.clip(t - t0, x[0], x[-1])
+    return np.where(t < t0, y[0], f(tau))
+
+
+def test_decay_ratio_needs_two_peaks_beyond_the_steady_level():
+    # Peak 1.2, trough 0.8, second maximum 0.95 *below* the steady level 1.0: the old score gave
+    # (0.95 - 1) / (1.2 - 1) = -0.25; there are no two same-sign peaks, so NaN.
+    t = _time(4.0)
+    knots = [(0.0, 0.0), (0.1, 1.2), (0.2, 0.8), (0.3, 0.95), (0.4, 0.9), (0.6, 1.0), (3.5, 1.0)]
+    s = scores.score_manoeuvre(t, _spline_response(t, 0.5, knots), np.zeros_like(t), 0.5)
+    assert math.isnan(s["decay_ratio"])
+    # p2p: first peak minus the trough after it.
+    assert s["p2p_seat_accel_mps2"] == pytest.approx(0.4, abs=0.01)
+
+
+def test_response_time_waits_for_the_torque_path():
+    # A response already at its target at the event (e.g. a limit cycle in progress) is no
+    # response: never shorter than the torque path's shortest delay.
+    t = _time(3.0)
+    a = 2.0 * (1 - np.exp(-np.clip(t - 0.3, 0, None) / 0.01))  # 90 % at 23 ms
+    quick = scores.score_manoeuvre(t, a, a, 0.3)["response_time_s"]
+    held = scores.score_manoeuvre(t, a, a, 0.3, dead_time_s=0.05)["response_time_s"]
+    assert quick == pytest.approx(0.01 * math.log(10), abs=1e-3)
+    assert held == pytest.approx(0.05, abs=1e-9)
+
+
+@pytest.mark.parametrize("record, fast, expected", [
+    (None, None, 0.0),
+    ({"delay_s": 0.05, "fast": None}, None, 0.05),
+    ({"delay_s": 0.05, "fast": {"delay_s": 0.02}}, None, 0.02),
+])
+def test_torque_path_dead_time_from_the_metadata(record, fast, expected):
+    from throttlectl.evaluation.demand import torque_path_dead_time
+
+    assert torque_path_dead_time({"simulated_torque_path": record}) == expected
+
+
+def test_pure_tip_out_record_fills_the_tip_out_keys():
+    a_ss, zeta, fn_hz = 1.5, 0.1, 4.0
+    t = _time(6.0)
+    a = a_ss - _second_order_step(t, 0.5, a_ss, zeta, fn_hz)  # falls from 1.5 to 0
+    s = scores.score_manoeuvre(t, a, a, None, 0.5)
+    assert math.isnan(s["p2p_seat_accel_mps2"]) and math.isnan(s["tip_in_frequency_hz"])
+    ref = _closed_form(a_ss, zeta, fn_hz)
+    assert s["p2p_seat_accel_tip_out_mps2"] == pytest.approx(ref["p2p"], abs=1e-3 * a_ss)
+    assert s["p2p_seat_back_tip_out_mps2"] == pytest.approx(ref["p2p"], abs=1e-3 * a_ss)
+    assert s["tip_out_frequency_hz"] == pytest.approx(ref["frequency_hz"], rel=0.005)
+
+
+def test_p2p_below_resolution_is_the_bound_and_prints_as_such():
+    # A shuffle of amplitude A on a step: p2p = A (1 + e^-...) falls continuously to the
+    # resolution and stays there, never 0; tables print "< 0.001".
+    t = _time(4.0)
+    got = []
+    for amplitude in np.geomspace(1e-2, 1e-5, 31):
+        tau = np.clip(t - 0.5, 0, None)
+        a = np.where(t >= 0.5, 1.0 - np.exp(-tau / 0.02), 0.0) \
+            + amplitude * np.where(t >= 0.5, np.sin(2 * math.pi * 5 * tau) * np.exp(-tau), 0.0)
+        got.append(scores.score_manoeuvre(t, a, a, 0.5)["p2p_seat_accel_mps2"])
+    got = np.array(got)
+    assert np.all(got >= scores.P2P_RESOLUTION_MPS2) and np.all(np.diff(got) <= 1e-12)
+    assert got[-1] == scores.P2P_RESOLUTION_MPS2 and got[0] > 10 * scores.P2P_RESOLUTION_MPS2
+    assert scores.format_score("p2p_seat_accel_mps2", got[-1]) == "< 0.001"
+    assert scores.format_score("p2p_seat_accel_mps2", 0.0123) == "0.0123"
+    assert scores.format_score("residual_wd_rms_mps2", 1e-4) == "0.0001"
+    assert scores.format_score("overshoot", math.nan) == "n/a"
+    s = scores.Scores({"p2p_seat_accel_mps2": got[-1], "p2p_seat_back_mps2": 0.2})
+    assert s.below_resolution == ["p2p_seat_accel_mps2"]
