@@ -17,6 +17,7 @@ import math
 import pytest
 
 from throttlectl.studies import pipeline, ranking
+from throttlectl.evaluation.shape import P2P_RESOLUTION_MPS2
 from throttlectl.studies.case import Case
 from throttlectl.studies.compare import compare
 
@@ -57,8 +58,8 @@ def test_an_unhealthy_run_with_the_best_score_is_ranked_last(leaky_comparison):
     c = leaky_comparison
     by_name = dict(zip(c.names, c.results))
     leaky = by_name["zv_leaky"]
-    # the best tip-in score of the three, by far ...
-    assert leaky.scores["p2p_seat_accel_mps2"] < 0.2 * min(
+    # the best tip-in score of the three: below the p2p's resolution, the others above it ...
+    assert leaky.scores["p2p_seat_accel_mps2"] == P2P_RESOLUTION_MPS2 < min(
         by_name[n].scores["p2p_seat_accel_mps2"] for n in ("none", "notch_auto"))
     # ... but unhealthy, for the reason built in
     assert not leaky.healthy

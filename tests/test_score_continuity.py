@@ -9,8 +9,8 @@ checked on the timed manoeuvre ``tip_in_tip_out`` and on ``ex31_1`` (the tuner's
 * the residual, ISO and response scores change by at most 5 % between neighbours: the grid steps
   the pole damping by a factor 60^(1/199) = 1.021, so 5 % allows a local log-log slope of 2.4
   (measured at most 0.8: residual 1.5 %, response time 2.7 % per step);
-* continuity, checked by refinement (on ``tip_in_tip_out``): the largest step of every score, absolute and relative,
-  is refined eightfold, and the largest sub-step must be at most half the step. A continuous
+* continuity, checked by refinement (on ``tip_in_tip_out``): the largest step of every score,
+  absolute and relative, is refined eightfold, and the largest sub-step must be at most half the step. A continuous
   score's steps shrink roughly eightfold (half allows for curvature); a jump of height J leaves
   a sub-step of J however fine the grid. The p2p falls steeply, but continuously, to its
   resolution near critical damping of the shaped response (a 30 % step between neighbours at

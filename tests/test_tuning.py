@@ -187,7 +187,8 @@ def _run(command, argv):
 
 def test_cli_tune_json_and_out(tmp_path, ex31_1):
     out = tmp_path / "tuned"
-    data = _run("tune", ["genta_ex31_1", "--family", "lowpass1", "--comfort", P2P, "--max-comfort", "0.5",
+    data = _run("tune", ["genta_ex31_1", "--family", "lowpass1", "--comfort", P2P,
+                         "--max-comfort", "0.5",
                          "--scan", "9", "--json", "--out", str(out)])
     json.dumps(data, allow_nan=False)
     assert data["family"] == "lowpass1" and data["scores"][P2P] <= 0.5

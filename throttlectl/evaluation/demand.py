@@ -37,8 +37,9 @@ Response time
 from the event plus the torque path's shortest delay (:func:`torque_path_dead_time`: nothing the
 engine does can arrive sooner, so an earlier crossing is an oscillation already under way) until
 the next event (or the end of the record). The pipeline reports no response time (NaN) for an
-unhealthy run (:func:`throttlectl.studies.pipeline.run_case`). Not reached in that time: NaN, and the run does
-not deliver the demand (:func:`throttlectl.evaluation.health.check_delivers_demand`). A demanded
+unhealthy run (:func:`throttlectl.studies.pipeline.run_case`). Not reached in that time: NaN,
+and the run does not deliver the demand
+(:func:`throttlectl.evaluation.health.check_delivers_demand`). A demanded
 change below :data:`MIN_DEMANDED_CHANGE_MPS2` has no response time (NaN) and is not checked.
 """
 

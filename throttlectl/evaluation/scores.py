@@ -50,8 +50,9 @@ from throttlectl.evaluation.demand import (MIN_DEMANDED_CHANGE_MPS2, response_ti
 from throttlectl.evaluation.lowpass import (FIG31_CUTOFF_HZ, LOOKAHEAD_GUARD_S, lowpass_fig31,
                                             peak_jerk)
 from throttlectl.evaluation.residual import RESIDUAL_KEYS, residual_scores
-from throttlectl.evaluation.shape import (P2P_RESOLUTION_MPS2, PROMINENCE_MPS2, decay_ratio,
-                                          dominant_frequency_hz, first_oscillation_p2p, overshoot,
+from throttlectl.evaluation.shape import (P2P_RESOLUTION_MPS2, PRE_EVENT_WINDOW_S,
+                                          PROMINENCE_MPS2, decay_ratio, dominant_frequency_hz,
+                                          event_phase, first_oscillation_p2p, overshoot,
                                           p2p_with_resolution, prominent_extrema)
 
 __all__ = [
@@ -75,9 +76,6 @@ __all__ = [
     "score",
     "score_manoeuvre",
 ]
-
-#: Averaging window of the level before an event [s].
-PRE_EVENT_WINDOW_S = 0.1
 
 #: Peak-to-peak keys per event: (seat attachment, seat back).
 P2P_BY_EVENT = {"tip-in": ("p2p_seat_accel_mps2", "p2p_seat_back_mps2"),
@@ -114,50 +112,8 @@ def format_score(key: str, value, digits: int = 4) -> str:
     return f"{value:.{digits}g}"
 
 
-def _direction(level_before: float, level_after: float, default: float) -> float:
-    step = level_after - level_before
-    return math.copysign(1.0, step) if step != 0.0 else default
-
-
-def _mean_over(t: np.ndarray, a: np.ndarray, start_s: float, stop_s: float,
-               include_stop: bool) -> float:
-    upper = t <= stop_s if include_stop else t < stop_s
-    window = (t >= start_s) & upper
-    return float(np.mean(a[window])) if np.any(window) else math.nan
-
-
-@dataclass(frozen=True)
-class _Phase:
-    """One event's phase of a low-passed signal, from where the signal covered half its step."""
-
-    t: np.ndarray
-    a: np.ndarray
-    before: float
-    steady: float
-    direction: float
-
-
-def _phase(t, lp, label, start, stop, t_end, steady_window_s) -> _Phase:
-    last = stop == t_end
-    search_stop = stop if last else stop - LOOKAHEAD_GUARD_S
-    in_phase = (t >= start) & ((t <= stop) if last else (t < search_stop))
-    t_ph, a_ph = t[in_phase], lp[in_phase]
-    if start <= t[0]:
-        before = float(lp[0])
-    else:
-        before = _mean_over(t, lp, start - PRE_EVENT_WINDOW_S, start, include_stop=False)
-    steady = _mean_over(t, lp, stop - steady_window_s, stop, include_stop=last)
-    direction = _direction(before, steady, 1.0 if label == "tip-in" else -1.0)
-    # Shape scores start where the signal has covered half of the step: the zero-phase
-    # 25 Hz filter rings slightly *before* a late rise (actuator delay, a shaper's first
-    # impulse), and those wiggles at the old level are not the first oscillation.
-    crossed = np.nonzero((a_ph - before) * direction >= 0.5 * abs(steady - before))[0]
-    if crossed.size and abs(steady - before) > PROMINENCE_MPS2:
-        t_ph, a_ph = t_ph[crossed[0]:], a_ph[crossed[0]:]
-    return _Phase(t_ph, a_ph, before, steady, direction)
-
-
-def _check_events(t, t_tip_in_s, t_tip_out_s, steady_window_s, dt) -> list[tuple[str, float, float]]:
+def _check_events(t, t_tip_in_s, t_tip_out_s, steady_window_s,
+                  dt) -> list[tuple[str, float, float]]:
     t_end = float(t[-1])
 
     def inside(x):
@@ -282,8 +238,8 @@ def score_manoeuvre(t_s, seat_accel_mps2, back_accel_mps2, t_tip_in_s: float | N
     scores["peak_jerk_mps3"] = float(np.max(np.abs(np.gradient(lp, dt))))
 
     for label, start, stop in phases:
-        ph = _phase(t, lp, label, start, stop, t_end, steady_window_s)
-        ph_back = _phase(t, lp_back, label, start, stop, t_end, steady_window_s)
+        ph = event_phase(t, lp, label, start, stop, steady_window_s)
+        ph_back = event_phase(t, lp_back, label, start, stop, steady_window_s)
         key_seat, key_back = P2P_BY_EVENT[label]
         scores[key_seat] = p2p_with_resolution(
             first_oscillation_p2p(ph.t, ph.a, ph.direction, shuffle_period_s))

@@ -1,32 +1,100 @@
-"""Shape measures of an acceleration response, from its prominent extrema.
+"""Shape measures of an acceleration response: the first swing, and measures from its extrema.
 
 The peak-to-peak of the first oscillation, the overshoot, the decay ratio and the oscillation
 frequency of one event's phase (see :mod:`throttlectl.evaluation.scores` for the phases and the
-25 Hz low-pass they are computed on). The p2p is the largest swing against the step within the
-first shuffle period (:func:`first_oscillation_p2p`); the others are read from extrema: local maxima/minima of prominence
->= :data:`PROMINENCE_MPS2` (absolute: the scores are in m/s^2 and a driveline response of
-interest is far larger, while a relative threshold would drift with the step size), their time
-and value refined by a parabola through the sample and its two neighbours.
+25 Hz low-pass they are computed on), and the phase itself (:func:`event_phase`). The p2p is the
+largest swing against the step within the first shuffle period (:func:`first_oscillation_p2p`);
+the others are read from extrema: local maxima/minima of prominence >= :data:`PROMINENCE_MPS2`
+(absolute: the scores are in m/s^2 and a driveline response of interest is far larger, while a
+relative threshold would drift with the step size), their time and value refined by a parabola
+through the sample and its two neighbours.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
 
 from throttlectl.errors import SimulationError
 from throttlectl.evaluation.comfort import check_uniform_sampling
+from throttlectl.evaluation.lowpass import LOOKAHEAD_GUARD_S
 
-__all__ = ["P2P_RESOLUTION_MPS2", "P2P_WINDOW_PERIODS", "PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz",
+__all__ = ["EventPhase", "PRE_EVENT_WINDOW_S", "P2P_RESOLUTION_MPS2", "P2P_WINDOW_PERIODS",
+           "PROMINENCE_MPS2", "event_phase", "decay_ratio", "dominant_frequency_hz",
            "first_oscillation_p2p", "overshoot", "p2p_with_resolution",
            "prominent_extrema"]
 
+#: Averaging window of the level before an event [s].
+PRE_EVENT_WINDOW_S = 0.1
 #: Minimum prominence of an extremum [m/s^2] (overshoot, decay ratio, frequency; not the p2p).
 PROMINENCE_MPS2 = 1e-3
 #: Smallest peak-to-peak the scores resolve [m/s^2]; smaller ones are reported as this bound.
 P2P_RESOLUTION_MPS2 = 1e-3
+
+
+def _direction(level_before: float, level_after: float, default: float) -> float:
+    step = level_after - level_before
+    return math.copysign(1.0, step) if step != 0.0 else default
+
+
+def _mean_over(t: np.ndarray, a: np.ndarray, start_s: float, stop_s: float,
+               include_stop: bool) -> float:
+    upper = t <= stop_s if include_stop else t < stop_s
+    window = (t >= start_s) & upper
+    return float(np.mean(a[window])) if np.any(window) else math.nan
+
+
+@dataclass(frozen=True)
+class EventPhase:
+    """One event's phase of a low-passed signal, from where the signal has covered half its step.
+
+    Attributes
+    ----------
+    t, a : ndarray
+        Time [s] and signal [m/s^2] of the phase: from the first sample at which the signal has
+        covered half of the step (``steady - before``) to the end of the phase, less
+        :data:`~throttlectl.evaluation.lowpass.LOOKAHEAD_GUARD_S` before a next event.
+    before : float
+        Pre-event level: mean over :data:`PRE_EVENT_WINDOW_S` before the event (the first sample
+        for an event at the start of the record) [m/s^2].
+    steady : float
+        Steady level: mean over the last ``steady_window_s`` of the phase [m/s^2].
+    direction : float
+        Sign of ``steady - before`` (+1 for a tip-in, -1 for a tip-out if they are equal).
+    """
+
+    t: np.ndarray
+    a: np.ndarray
+    before: float
+    steady: float
+    direction: float
+
+
+def event_phase(t, lp, label: str, start: float, stop: float,
+                steady_window_s: float) -> EventPhase:
+    """The phase ``[start, stop)`` of event ``label`` (``"tip-in"``/``"tip-out"``) of the
+    low-passed signal ``lp`` on the uniform grid ``t`` (:class:`EventPhase`)."""
+    t_end = t[-1]
+    last = stop == t_end
+    search_stop = stop if last else stop - LOOKAHEAD_GUARD_S
+    in_phase = (t >= start) & ((t <= stop) if last else (t < search_stop))
+    t_ph, a_ph = t[in_phase], lp[in_phase]
+    if start <= t[0]:
+        before = float(lp[0])
+    else:
+        before = _mean_over(t, lp, start - PRE_EVENT_WINDOW_S, start, include_stop=False)
+    steady = _mean_over(t, lp, stop - steady_window_s, stop, include_stop=last)
+    direction = _direction(before, steady, 1.0 if label == "tip-in" else -1.0)
+    # Shape scores start where the signal has covered half of the step: the zero-phase
+    # 25 Hz filter rings slightly *before* a late rise (actuator delay, a shaper's first
+    # impulse), and those wiggles at the old level are not the first oscillation.
+    crossed = np.nonzero((a_ph - before) * direction >= 0.5 * abs(steady - before))[0]
+    if crossed.size and abs(steady - before) > PROMINENCE_MPS2:
+        t_ph, a_ph = t_ph[crossed[0]:], a_ph[crossed[0]:]
+    return EventPhase(t_ph, a_ph, before, steady, direction)
 
 
 def prominent_extrema(t_s, accel_mps2, kind: str,
