@@ -23,30 +23,35 @@ GEARS = (1, 2, 3, 4, 5)
 SPEEDS = (1500.0, 2500.0)
 P2P_IN, P2P_OUT = "p2p_seat_accel_mps2", "p2p_seat_accel_tip_out_mps2"
 
-# (plant, gear, rpm, controller): why the cell misses (measured, see the README). Tip-out p2p is
-# the largest swing within 1.5 first-mode periods of the release (issue 11): on the nonlinear
+# (plant, gear, rpm, controller): why the cell misses (measured, see the README). The tip-out p2p
+# is the largest swing against the step in the first shuffle period (issue 11); on the nonlinear
 # plant that swing is the backlash closing on the coast side, which the feedback designs (made on
-# the linear plant, acting through the 20 ms spark path) do not halve where none's own first
-# swing is small.
+# the linear plant, acting through the 20 ms spark path) do not halve, and in gears 3-4 at
+# 1500 rpm overshoot beyond none's. (Before issue 11 a backlash rattle read as none's first
+# oscillation, 0.003 m/s^2, in gear 2 at 1500 rpm, and smaller "prominent extrema" hid the
+# feedback designs' swings elsewhere.)
 _NL = "genta_ex31_1_nonlinear"
 KNOWN_MISSES = {
-    (_NL, 2, 1500.0, "lqg"): "tip-out 0.53 of none (0.138 vs 0.259 m/s^2)",
-    (_NL, 2, 1500.0, "mpc"): "tip-out 0.69 of none (0.178 vs 0.259 m/s^2)",
-    (_NL, 3, 1500.0, "active_damping"): "tip-out 0.79 of none (0.061 vs 0.078 m/s^2)",
-    (_NL, 3, 1500.0, "lqg"): "tip-out 1.32 of none (0.103 vs 0.078 m/s^2)",
-    (_NL, 3, 1500.0, "mpc"): "tip-out 1.26 of none (0.098 vs 0.078 m/s^2)",
+    (_NL, 2, 1500.0, "active_damping"): "tip-out 0.68 of none (0.176 vs 0.259 m/s^2)",
+    (_NL, 2, 1500.0, "lqg"): "tip-out 0.63 of none (0.164 vs 0.259 m/s^2)",
+    (_NL, 2, 1500.0, "mpc"): "tip-out 0.70 of none (0.181 vs 0.259 m/s^2)",
+    (_NL, 3, 1500.0, "active_damping"): "tip-out 1.74 of none (0.135 vs 0.078 m/s^2)",
+    (_NL, 3, 1500.0, "lqg"): "tip-out 1.65 of none (0.129 vs 0.078 m/s^2)",
+    (_NL, 3, 1500.0, "mpc"): "tip-out 1.69 of none (0.132 vs 0.078 m/s^2)",
     (_NL, 4, 1500.0, "active_damping"):
-        "tip-out 0.91 of none (0.080 vs 0.089 m/s^2): a limit cycle through the backlash after "
-        "the tip-out, spark retard saturated at its -12 N m (run health flags it)",
-    (_NL, 4, 1500.0, "lqg"): "tip-out 0.52 of none (0.046 vs 0.089 m/s^2)",
-    (_NL, 4, 1500.0, "mpc"): "tip-out 0.55 of none (0.049 vs 0.089 m/s^2)",
+        "tip-out 1.20 of none (0.107 vs 0.089 m/s^2); run health flags it",
+    (_NL, 4, 1500.0, "lqg"): "tip-out 1.14 of none (0.101 vs 0.089 m/s^2)",
+    (_NL, 4, 1500.0, "mpc"): "tip-out 1.15 of none (0.101 vs 0.089 m/s^2)",
+    (_NL, 4, 2500.0, "active_damping"): "tip-out 0.70 of none (0.089 vs 0.128 m/s^2)",
+    (_NL, 4, 2500.0, "lqg"): "tip-out 0.73 of none (0.094 vs 0.128 m/s^2)",
+    (_NL, 4, 2500.0, "mpc"): "tip-out 0.75 of none (0.096 vs 0.128 m/s^2)",
     (_NL, 5, 1500.0, "active_damping"):
-        "tip-out 0.79 of none (0.086 vs 0.108 m/s^2): the same limit cycle as in gear 4",
+        "tip-out 0.88 of none (0.096 vs 0.108 m/s^2); run health flags it",
     (_NL, 5, 1500.0, "lqg"): "tip-out 0.67 of none (0.073 vs 0.108 m/s^2)",
-    (_NL, 5, 1500.0, "mpc"): "tip-out 0.66 of none (0.072 vs 0.108 m/s^2; run health flags it)",
+    (_NL, 5, 1500.0, "mpc"): "tip-out 0.66 of none (0.072 vs 0.108 m/s^2); run health flags it",
     (_NL, 5, 2500.0, "active_damping"): "tip-out 0.63 of none (0.066 vs 0.104 m/s^2)",
-    (_NL, 5, 2500.0, "lqg"): "tip-out 0.56 of none (0.059 vs 0.104 m/s^2)",
-    (_NL, 5, 2500.0, "mpc"): "tip-out 0.56 of none (0.058 vs 0.104 m/s^2)",
+    (_NL, 5, 2500.0, "lqg"): "tip-out 0.72 of none (0.074 vs 0.104 m/s^2)",
+    (_NL, 5, 2500.0, "mpc"): "tip-out 0.70 of none (0.073 vs 0.104 m/s^2)",
 }
 
 

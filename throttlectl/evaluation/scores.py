@@ -242,9 +242,11 @@ def score_manoeuvre(t_s, seat_accel_mps2, back_accel_mps2, t_tip_in_s: float | N
         ph_back = event_phase(t, lp_back, label, start, stop, steady_window_s)
         key_seat, key_back = P2P_BY_EVENT[label]
         scores[key_seat] = p2p_with_resolution(
-            first_oscillation_p2p(ph.t, ph.a, ph.direction, shuffle_period_s))
+            first_oscillation_p2p(ph.t, ph.a, ph.direction, shuffle_period_s, ph.before,
+                                  ph.steady))
         scores[key_back] = p2p_with_resolution(
-            first_oscillation_p2p(ph_back.t, ph_back.a, ph_back.direction, shuffle_period_s))
+            first_oscillation_p2p(ph_back.t, ph_back.a, ph_back.direction, shuffle_period_s,
+                                  ph_back.before, ph_back.steady))
         freq = dominant_frequency_hz(ph.t, ph.a)
         if label == "tip-in":
             scores["tip_in_frequency_hz"] = freq

@@ -22,9 +22,9 @@ from throttlectl.errors import SimulationError
 from throttlectl.evaluation.comfort import check_uniform_sampling
 from throttlectl.evaluation.lowpass import LOOKAHEAD_GUARD_S
 
-__all__ = ["EventPhase", "PRE_EVENT_WINDOW_S", "P2P_RESOLUTION_MPS2", "P2P_WINDOW_PERIODS",
-           "PROMINENCE_MPS2", "event_phase", "decay_ratio", "dominant_frequency_hz",
-           "first_oscillation_p2p", "overshoot", "p2p_with_resolution",
+__all__ = ["EventPhase", "PRE_EVENT_WINDOW_S", "P2P_RESOLUTION_MPS2", "P2P_SETTLE_FRACTION",
+           "P2P_WINDOW_PERIODS", "PROMINENCE_MPS2", "decay_ratio", "dominant_frequency_hz",
+           "event_phase", "first_oscillation_p2p", "overshoot", "p2p_with_resolution",
            "prominent_extrema"]
 
 #: Averaging window of the level before an event [s].
@@ -124,17 +124,21 @@ def prominent_extrema(t_s, accel_mps2, kind: str,
     return t[idx] + delta * dt, sign * (y1 - 0.25 * (y0 - y2) * delta)
 
 
-#: The p2p window spans this many periods of the plant's first mode from the half-step crossing.
-#: A lightly damped second-order step response crosses half its step T/6 after the step, peaks
-#: T/3 and bottoms out 5T/6 after that crossing; the coast stage of a driveline with backlash is
-#: slower than the linear plant's first mode (4.30 vs 5.66 Hz on ``genta_ex31_1_nonlinear``: 1.32
-#: periods, so its first trough comes 1.1 linear periods after the crossing). 1.5 periods hold the
-#: first swing of either stage and stop a slow drift long after it from counting.
+#: The p2p window ends this many periods of the plant's first mode after the response has covered
+#: 90 % of its step. A lightly damped second-order step response covers 90 % about T/5 after the
+#: step and bottoms out in its first trough T/2 later; a slower rise (a torque path's lag, a
+#: filter) only delays both. The coast stage of a driveline with backlash is slower than the
+#: linear plant's first mode (4.30 vs 5.66 Hz on ``genta_ex31_1_nonlinear``: its first trough
+#: comes 0.7 linear periods later). 1.5 periods hold the first swing in either case, and stop a
+#: slow drift long after it from counting.
 P2P_WINDOW_PERIODS = 1.5
+#: The share of the step after which the p2p window's length is counted.
+P2P_SETTLE_FRACTION = 0.9
 
 
-def first_oscillation_p2p(t_s, accel_mps2, direction: float,
-                          period_s: float | None = None) -> float:
+def first_oscillation_p2p(t_s, accel_mps2, direction: float, period_s: float | None = None,
+                          level_before: float | None = None,
+                          level_steady: float | None = None) -> float:
     """Peak-to-peak [m/s^2] of the first oscillation of an event's phase (raw, unbounded below).
 
     The first swing of the shuffle as Genta & Morello read it off Fig. 31.1 (first peak minus
@@ -144,10 +148,12 @@ def first_oscillation_p2p(t_s, accel_mps2, direction: float,
         p2p = max over t1 <= t2 in W of  direction * (a(t1) - a(t2))
 
     so that the rise itself does not count. The window ``W`` starts where the phase starts (the
-    scores start a phase where the signal has covered half its step) and lasts
-    :data:`P2P_WINDOW_PERIODS` x ``period_s`` (the whole phase without ``period_s``). For a
-    second-order step response this is ``a_ss (M + M^2)`` with ``M`` the overshoot; for a
-    monotone response it is 0.
+    scores start a phase where the signal has covered half its step) and ends
+    :data:`P2P_WINDOW_PERIODS` x ``period_s`` after the signal first covers
+    :data:`P2P_SETTLE_FRACTION` of its step ``level_steady - level_before`` (after the phase's
+    start if it never does or the levels are not given); without ``period_s`` it is the whole
+    phase. For a second-order step response this is ``a_ss (M + M^2)`` with ``M`` the overshoot;
+    for a monotone response it is 0.
 
     Continuous in the signal (a supremum over a window whose ends move continuously), unlike a
     search for prominent extrema, which backlash rattles and a 1 mm/s^2 prominence floor fool,
@@ -162,13 +168,22 @@ def first_oscillation_p2p(t_s, accel_mps2, direction: float,
         Sign of the step.
     period_s : float, optional
         Period of the plant's first mode [s] (``metadata["first_mode_hz"]`` of a run).
+    level_before, level_steady : float, optional
+        Pre-event and steady levels [m/s^2] (:class:`EventPhase`).
     """
     t = np.asarray(t_s, dtype=float)
-    a = math.copysign(1.0, direction) * np.asarray(accel_mps2, dtype=float)
+    sign = math.copysign(1.0, direction)
+    a = sign * np.asarray(accel_mps2, dtype=float)
     if a.size < 2:
         return math.nan
     if period_s is not None and math.isfinite(period_s) and period_s > 0:
-        a = a[t <= t[0] + P2P_WINDOW_PERIODS * period_s]
+        t_from = t[0]
+        if level_before is not None and level_steady is not None:
+            target = sign * (level_before + P2P_SETTLE_FRACTION * (level_steady - level_before))
+            reached = np.flatnonzero(a >= target)
+            if reached.size:
+                t_from = t[reached[0]]
+        a = a[t <= t_from + P2P_WINDOW_PERIODS * period_s]
     return float(np.max(np.maximum.accumulate(a) - a))
 
 
