@@ -167,3 +167,18 @@ def test_simulate_json_names_why_a_do_nothing_run_is_unhealthy(tmp_path, capsys)
     assert data["responses"]["tip_in"]["demanded_mps2"] > 1.0
     assert main(["simulate", "--controller", str(slow), "--manoeuvre", "tip_in_tip_out"]) == 0
     assert "health: UNHEALTHY: delivers_demand" in capsys.readouterr().out
+
+
+def test_an_unhealthy_run_has_no_response_time():
+    """Issue 11 item 4: a limit cycle crosses the 90 % level by accident; the pipeline, which
+    knows the health after scoring, reports no response time for it."""
+    from throttlectl.studies.case import Case
+    from throttlectl.studies.pipeline import run_case
+
+    res = run_case(Case("genta_ex31_1_nonlinear", 4, 1500.0, "active_damping", "tip_in_tip_out"))
+    assert not res.health.healthy
+    assert "sustained_oscillation" in res.health.summary()
+    assert math.isnan(res.scores["response_time_s"])
+    # The scoring step alone (no health) measures a crossing, after the torque path's delay.
+    measured = scores.score(res.result)["response_time_s"]
+    assert math.isfinite(measured) and measured >= 0.02
