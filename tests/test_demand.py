@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from throttlectl.evaluation import scores
+from throttlectl.evaluation.shape import P2P_RESOLUTION_MPS2
 from throttlectl.evaluation.demand import (MIN_DEMANDED_CHANGE_MPS2, event_responses,
                                            rigid_body_path)
 from throttlectl.io.bundled import bundled_names
@@ -135,7 +136,8 @@ def test_a_rate_limiter_of_1e_9_never_ranks_first_and_is_unhealthy(tmp_path, cap
     assert main([*argv, "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["results"]
     row = next(r for r in rows if r["controller"] == str(slow))
-    assert row["p2p_seat_accel_mps2"] == pytest.approx(0.0, abs=1e-9)  # what fooled the ranking
+    # What fooled the ranking (0 then; now the resolution bound, never 0).
+    assert row["p2p_seat_accel_mps2"] == pytest.approx(P2P_RESOLUTION_MPS2, abs=1e-12)
     assert rows[0]["controller"] != str(slow) and rows[0]["healthy"]
     assert row["rank"] == len(rows) and row["healthy"] is False
     assert any(p.startswith("delivers_demand") for p in row["health"]["problems"])
@@ -165,3 +167,18 @@ def test_simulate_json_names_why_a_do_nothing_run_is_unhealthy(tmp_path, capsys)
     assert data["responses"]["tip_in"]["demanded_mps2"] > 1.0
     assert main(["simulate", "--controller", str(slow), "--manoeuvre", "tip_in_tip_out"]) == 0
     assert "health: UNHEALTHY: delivers_demand" in capsys.readouterr().out
+
+
+def test_an_unhealthy_run_has_no_response_time():
+    """Issue 11 item 4: a limit cycle crosses the 90 % level by accident; the pipeline, which
+    knows the health after scoring, reports no response time for it."""
+    from throttlectl.studies.case import Case
+    from throttlectl.studies.pipeline import run_case
+
+    res = run_case(Case("genta_ex31_1_nonlinear", 4, 1500.0, "active_damping", "tip_in_tip_out"))
+    assert not res.health.healthy
+    assert "sustained_oscillation" in res.health.summary()
+    assert math.isnan(res.scores["response_time_s"])
+    # The scoring step alone (no health) measures a crossing, after the torque path's delay.
+    measured = scores.score(res.result)["response_time_s"]
+    assert math.isfinite(measured) and measured >= 0.02
