@@ -58,8 +58,11 @@ def test_event_residual_against_direct_integration(name, f_hz, zeta):
     t_event, t_stop, amplitude = 1.0, 3.5, 0.3
     reference = 0.8 * (1 - np.exp(-np.clip(t - 0.9, 0, None) / 0.05)) + 0.1 * np.sin(t)
     seat = reference + 0.37 + _damped_sine(t - t_event, amplitude, f_hz, zeta)
-    rms, vdv = residual.event_residual(t, seat, reference, t_event, t_stop, name)
+    rms, vdv, _ = residual.event_residual(t, seat, reference, t_event, t_stop, name,
+                                          max_alignment_s=0.0)
     ref_rms, ref_vdv = _independent(t_event, t_stop, amplitude, f_hz, zeta, name)
+    # Aligning the reference can only lower the r.m.s.
+    assert residual.event_residual(t, seat, reference, t_event, t_stop, name)[0] <= rms + 1e-15
     # Tustin at 1 kHz against the continuous weighting: measured within 5e-4 up to 12 Hz.
     assert rms == pytest.approx(ref_rms, rel=2e-3)
     assert vdv == pytest.approx(ref_vdv, rel=2e-3)
@@ -69,25 +72,58 @@ def test_no_deviation_no_residual_and_offsets_do_not_count():
     t = np.arange(int(3.0 * FS_HZ) + 1) / FS_HZ
     reference = np.where(t >= 1.0, 1.2, 0.0)
     for offset in (0.0, 0.5, -2.0):
-        rms, vdv = residual.event_residual(t, reference + offset, reference, 1.0, 3.0, "Wd")
+        rms, vdv, shift = residual.event_residual(t, reference + offset, reference, 1.0, 3.0,
+                                                  "Wd")
         assert rms == pytest.approx(0.0, abs=1e-12) and vdv == pytest.approx(0.0, abs=1e-12)
 
 
-def test_a_lagging_response_is_penalised_like_its_deviation():
-    # A pure delay of the reference step is a rectangular deviation pulse: the residual equals
-    # the independent weighted r.m.s. of that pulse (lsim of the ISO Wd), and grows with the lag.
+def test_a_pure_delay_is_aligned_away_and_the_unaligned_deviation_is_its_pulse():
+    # Unaligned, a pure delay of the reference step is a rectangular deviation pulse: the
+    # residual equals the independent weighted r.m.s. of that pulse (lsim of the ISO Wd) and
+    # grows with the lag. Aligned (the default) the same response is no residual at all, at the
+    # delay found: a lag is the response time's business.
     t = np.arange(int(3.0 * FS_HZ) + 1) / FS_HZ
     reference = np.where(t >= 1.0, 1.0, 0.0)
     got = []
     for lag in (0.05, 0.1, 0.2):
         seat = np.where(t >= 1.0 + lag, 1.0, 0.0)
-        rms, _ = residual.event_residual(t, seat, reference, 1.0, 3.0, "Wd")
+        rms, _, _ = residual.event_residual(t, seat, reference, 1.0, 3.0, "Wd",
+                                            max_alignment_s=0.0)
         tt = t[t >= 1.0] - 1.0
         pulse = np.where(tt < lag, -1.0, 0.0)
         _, y, _ = scipy.signal.lsim(_iso_weighting("Wd"), pulse, tt)
         assert rms == pytest.approx(math.sqrt(np.mean(y**2)), rel=0.02)
         got.append(rms)
+        aligned, vdv, shift = residual.event_residual(t, seat, reference, 1.0, 3.0, "Wd")
+        assert aligned == pytest.approx(0.0, abs=1e-12) and vdv == pytest.approx(0.0, abs=1e-12)
+        assert shift == round(lag * FS_HZ)
     assert got[0] < got[1] < got[2]
+
+
+def test_alignment_is_the_best_delay_of_all_searched():
+    # The delay chosen (by correlation) is the minimum of the r.m.s. over every whole-sample
+    # delay, each computed directly; a shaken, delayed and softened step.
+    t = np.arange(int(3.0 * FS_HZ) + 1) / FS_HZ
+    reference = np.where(t >= 0.5, 1.0, 0.0)
+    seat = (np.interp(t - 0.123, t, 1 - np.exp(-np.clip(t - 0.5, 0, None) / 0.03))
+            + 0.1 * np.sin(2 * np.pi * 5 * (t - 0.6)) * (t > 0.6) * np.exp(-(t - 0.6)))
+    rms, _, shift = residual.event_residual(t, seat, reference, 0.5, 3.0, "Wd")
+    direct = [residual.event_residual(t, seat, reference, 0.5, 3.0, "Wd", shift_samples=j)[0]
+              for j in range(int(residual.MAX_ALIGNMENT_S * FS_HZ) + 1)]
+    assert shift == int(np.argmin(direct))
+    assert rms == pytest.approx(min(direct), rel=1e-9)
+
+
+def test_air_path_torque_is_the_delayed_first_order_step():
+    # A demand step through delay D and lag tau: 1 - exp(-(t - D) / tau) after D, exactly at the
+    # samples (the lag is discretised exactly for a held input, the step is held).
+    t = np.arange(0, 1.0, 1e-3)
+    demand = np.where(t >= 0.2, 30.0, 5.0)
+    got = residual.air_path_torque(t, demand, delay_s=0.05, time_constant_s=0.06)
+    late = t - 0.2 - 0.05
+    expected = 5.0 + 25.0 * (1 - np.exp(-np.clip(late, 0, None) / 0.06))
+    np.testing.assert_allclose(got[t > 0.26], expected[t > 0.26], rtol=1e-9)
+    assert np.all(got[t < 0.25] == 5.0)
 
 
 def test_reference_is_the_rigid_car_with_the_demanded_torque():
@@ -110,11 +146,13 @@ def test_score_uses_the_demand_through_the_seat_model(runs):
     for name, res in runs.items():
         r, s = res.result, res.scores
         path = RigidBodyPath.from_dict(r.metadata["rigid_body_path"])
+        # genta_ex31_1's torque path is ideal: the reference torque is the demand itself.
+        assert r.metadata["simulated_torque_path"]["ideal"]
         ref_vehicle = path.acceleration(r.signals["torque_demand_Nm"], r.signals["drag_torque_Nm"])
         ref_seat, _ = seat_accelerations(r.t_s, ref_vehicle, SeatModel.default())
         t_in, t_out = r.events["tip_in"], r.events["tip_out"]
-        rms, vdv = residual.event_residual(r.t_s, s.seat_signals["seat_accel_mps2"], ref_seat,
-                                           t_in, t_out, "Wd")
+        rms, vdv, _ = residual.event_residual(r.t_s, s.seat_signals["seat_accel_mps2"], ref_seat,
+                                              t_in, t_out, "Wd")
         assert s["residual_wd_rms_mps2"] == pytest.approx(rms, rel=1e-12)
         assert s["residual_vdv_mps175"] == pytest.approx(vdv, rel=1e-12)
         refs.append(ref_seat)

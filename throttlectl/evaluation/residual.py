@@ -7,36 +7,58 @@ design parameter, and are the default objective of ``tune``, ``pareto`` and ``sc
 
 Reference response
 ------------------
-A **rigid** car (no driveline compliance: no shuffle) with an **ideal engine** that delivers the
-driver's demanded torque at once. Its vehicle acceleration is the rigid-body path of the plant
+A **rigid** car (no driveline compliance: no shuffle) whose engine answers the driver's demanded
+torque through the plant's own **air path** (its transport delay ``D_a`` and manifold lag
+``tau_a`` at the operating point, from the record's ``simulated_torque_path``; both 0 for an ideal
+torque path). Its vehicle acceleration is the rigid-body path of the plant
 (:class:`~throttlectl.evaluation.demand.RigidBodyPath`, Newton's law on the whole driveline):
 
-    a_ref,vehicle(t) = g_e M_demand(t) + g_r M_road(t)                          [m/s^2]
+    M_ref(t) = M_demand(t - D_a) through 1 / (tau_a s + 1)                    [N m]
+    a_ref,vehicle(t) = g_e M_ref(t) + g_r M_road(t)                          [m/s^2]
 
 with ``M_demand`` the record's ``torque_demand_Nm`` (the pedal map's, the same for every strategy)
 and ``M_road`` its ``drag_torque_Nm`` (road load on the engine shaft). It is passed through the
 same seat model as the vehicle's own acceleration
 (:func:`~throttlectl.evaluation.seat.seat_accelerations`), giving ``a_ref,seat`` and
-``a_ref,back``. A strategy that shuffles deviates from it by the shuffle; one that lags deviates
-by the part of the step not yet delivered: both count.
+``a_ref,back``. A strategy that shuffles deviates from it by the shuffle; one that lags behind
+what the engine itself allows deviates by the part of the step not yet delivered: both count,
+while the engine's own delay and lag, which no strategy on that engine escapes, do not. (Against
+an instantaneous reference the SI engine's ~110 ms of delay and lag were most of every
+strategy's deviation, and ``none`` scored best: the score measured the engine, not the
+strategy.) A strategy using a fast path (spark retard, e-machine) may lead the reference; that
+deviation counts too.
 
-Deviation and window
---------------------
-For an event at ``t_e`` whose window runs to the next event (or the end of the record) ``t_stop``:
+Deviation, alignment and window
+-------------------------------
+For an event at ``t_e`` whose window runs to the next event (or the end of the record) ``t_stop``,
+with both signals taken relative to their level before the event and as 0 before it,
 
-    d(t) = [a_seat(t) - abar_seat] - [a_ref,seat(t) - abar_ref],      t_e <= t < t_stop
+    x(t) = a_seat(t) - abar_seat,   x_ref(t) = a_ref,seat(t) - abar_ref,        t >= t_e
 
-where ``abar`` is the mean of the (unfiltered) signal over the
-:data:`~throttlectl.evaluation.demand.PRE_EVENT_WINDOW_S` = 0.1 s before the event (its first
-sample for an event at the start of the record), subtracted from seat and reference alike so that
-a constant offset between them does not count. ``d`` is frequency weighted (ISO 2631-1 Wd for the
-seat attachment, Wc for the seat back; :func:`~throttlectl.evaluation.comfort.weighted_signal`)
-with the filter at rest at ``t_e`` (``d`` taken as 0 before the event), and
+(``abar``: the mean of the unfiltered signal over the
+:data:`~throttlectl.evaluation.demand.PRE_EVENT_WINDOW_S` = 0.1 s before the event, its first
+sample for an event at the start of the record; a constant offset between them does not count),
+the deviation is taken against the reference **delayed** by ``delta``,
 
-    residual r.m.s. = sqrt( (1/N) sum_{t_e <= t_k < t_stop} d_w(t_k)^2 )        [m/s^2]
-    residual VDV    = ( sum_{t_e <= t_k < t_stop} d_w(t_k)^4 dt )^(1/4)         [m/s^1.75]
+    d_delta(t) = x(t) - x_ref(t - delta),                                       t_e <= t < t_stop
 
-The weighted deviation is a linear, time-invariant function of the record, so both are
+frequency weighted (ISO 2631-1 Wd for the seat attachment, Wc for the seat back;
+:func:`~throttlectl.evaluation.comfort.weighted_signal`) with the filter at rest at ``t_e``,
+and each measure minimised over ``delta``, a whole number of samples in ``0 .. MAX_ALIGNMENT_S``:
+
+    residual r.m.s. = min_delta sqrt( (1/N) sum_{t_e <= t_k < t_stop} d_w(t_k)^2 )   [m/s^2]
+    residual VDV    = min_delta ( sum_{t_e <= t_k < t_stop} d_w(t_k)^4 dt )^(1/4)    [m/s^1.75]
+
+Why the alignment: the residual is to say how much the answer *shakes*, and the response time
+already says how late it comes. Against the undelayed reference a shaper's half-period of lag
+counted as deviation and outweighed the shuffle it removes (Wd weights 5.7 Hz by about 0.35 and
+the lag's slow content fully): on ``genta_ex31_1_si`` ``none`` (p2p 0.69 m/s^2) scored better
+than ``zv_auto`` (p2p < 0.001 m/s^2), and a tuner on that objective made its filters as narrow as
+allowed. A strategy that only delays the engine's own answer scores 0; one that softens it
+(a low-pass) still deviates by the change of shape.
+
+The weighted deviation for a fixed delay is a linear, time-invariant function of the record,
+and the minimum of finitely many continuous functions is continuous, so both scores are
 continuous in every design parameter (no threshold, no extremum search). The ISO multiplying
 factors k are not applied.
 """
@@ -44,14 +66,15 @@ factors k are not applied.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
+import scipy.signal
 
 from throttlectl.evaluation.comfort import check_uniform_sampling, weighted_signal
 from throttlectl.evaluation.demand import PRE_EVENT_WINDOW_S, RigidBodyPath
 
-__all__ = ["RESIDUAL_KEYS", "event_residual", "reference_vehicle_accel", "residual_scores"]
+__all__ = ["MAX_ALIGNMENT_S", "RESIDUAL_KEYS", "air_path_torque", "event_residual", "reference_vehicle_accel", "residual_scores"]
 
 #: Score keys per event (``tip-in``, ``tip-out``) and measure.
 RESIDUAL_KEYS = {
@@ -62,10 +85,41 @@ RESIDUAL_KEYS = {
 }
 
 
-def reference_vehicle_accel(path: RigidBodyPath, demand_Nm, road_load_Nm) -> np.ndarray:
-    """``a_ref,vehicle(t) = g_e M_demand(t) + g_r M_road(t)`` [m/s^2] (module docstring)."""
-    return path.acceleration(np.asarray(demand_Nm, dtype=float),
-                             np.asarray(road_load_Nm, dtype=float))
+def air_path_torque(t_s, demand_Nm, delay_s: float = 0.0,
+                    time_constant_s: float = 0.0) -> np.ndarray:
+    """The demand as the air path delivers it: delayed by ``delay_s`` and lagged by
+    ``1 / (time_constant_s s + 1)`` [N m], starting in steady state.
+
+    The delay interpolates the demand linearly at ``t - delay_s`` (its first value before the
+    record); the lag is the exact discretisation of the first-order system for an input held over
+    each sample interval, ``y[k+1] = e^(-h/tau) y[k] + (1 - e^(-h/tau)) u[k]``.
+    """
+    t = np.asarray(t_s, dtype=float)
+    u = np.asarray(demand_Nm, dtype=float)
+    if delay_s > 0:
+        u = np.interp(t - delay_s, t, u, left=u[0])
+    if time_constant_s <= 0 or t.size < 2:
+        return u
+    a = math.exp(-(t[1] - t[0]) / time_constant_s)
+    num, den = [0.0, 1.0 - a], [1.0, -a]
+    y, _ = scipy.signal.lfilter(num, den, u, zi=scipy.signal.lfilter_zi(num, den) * u[0])
+    return y
+
+
+def reference_vehicle_accel(path: RigidBodyPath, demand_Nm, road_load_Nm, t_s=None,
+                            torque_path: Mapping | None = None) -> np.ndarray:
+    """``a_ref,vehicle(t) = g_e M_ref(t) + g_r M_road(t)`` [m/s^2] (module docstring).
+
+    ``torque_path``: the record of the simulated torque path
+    (:meth:`~throttlectl.plant.torque_path.TorquePath.to_dict`); its air path's ``delay_s`` and
+    ``time_constant_s`` shape ``M_ref`` (:func:`air_path_torque`, on the time vector ``t_s``).
+    None, or an ideal path: ``M_ref = M_demand``.
+    """
+    demand = np.asarray(demand_Nm, dtype=float)
+    if torque_path and t_s is not None:
+        demand = air_path_torque(t_s, demand, float(torque_path.get("delay_s") or 0.0),
+                                 float(torque_path.get("time_constant_s") or 0.0))
+    return path.acceleration(demand, np.asarray(road_load_Nm, dtype=float))
 
 
 def _pre_event_level(t: np.ndarray, a: np.ndarray, t_event_s: float) -> float:
@@ -73,9 +127,31 @@ def _pre_event_level(t: np.ndarray, a: np.ndarray, t_event_s: float) -> float:
     return float(np.mean(a[window])) if window.any() else float(a[0])
 
 
+#: Longest delay [s] by which the reference may be shifted to match the response (the residual
+#: is the shape's deviation; the lag is the response time's): longer than any strategy's lag
+#: worth calling a response (a ZV shaper at 1 Hz adds 0.5 s).
+MAX_ALIGNMENT_S = 0.5
+
+
+def _at_rest_after(t: np.ndarray, a: np.ndarray, t_event_s: float,
+                   window: np.ndarray) -> np.ndarray:
+    """``a`` minus its pre-event level, over ``window``, as a signal that is 0 before it."""
+    return a[window] - _pre_event_level(t, a, t_event_s)
+
+
+def _weighted_at_rest(t_window: np.ndarray, x: np.ndarray, weighting: str) -> np.ndarray:
+    # weighted_signal starts the filter in the steady state of its first sample: a leading 0
+    # (the signal before the event) starts it at rest; its own output is dropped.
+    dt = t_window[1] - t_window[0]
+    tw = np.concatenate([[t_window[0] - dt], t_window])
+    return weighted_signal(tw, np.concatenate([[0.0], x]), weighting)[1:]
+
+
 def event_residual(t_s, accel_mps2, reference_mps2, t_event_s: float, t_stop_s: float,
-                   weighting: str) -> tuple[float, float]:
-    """Weighted r.m.s. [m/s^2] and VDV [m/s^1.75] of one event's deviation (module docstring).
+                   weighting: str, max_alignment_s: float = MAX_ALIGNMENT_S,
+                   shift_samples: int | None = None) -> tuple[float, float, int]:
+    """Weighted r.m.s. [m/s^2] and VDV [m/s^1.75] of one event's deviation (module docstring),
+    against the reference delayed by the whole number of samples that minimises the r.m.s.
 
     Parameters
     ----------
@@ -88,11 +164,18 @@ def event_residual(t_s, accel_mps2, reference_mps2, t_event_s: float, t_stop_s: 
         the record).
     weighting : str
         ``"Wd"`` (seat attachment, x axis) or ``"Wc"`` (seat back).
+    max_alignment_s : float
+        Longest delay of the reference searched [s] (0: no alignment).
+    shift_samples : int, optional
+        Use this delay [samples] for both measures instead of searching them.
 
     Returns
     -------
-    (rms, vdv) : tuple of float
-        NaN, NaN if the window holds fewer than two samples.
+    (rms, vdv, shift) : tuple
+        NaN, NaN, 0 if the window holds fewer than two samples; ``shift`` is the reference's
+        delay [samples] of the r.m.s. (each measure is minimised over the delay on its own: the
+        VDV at the r.m.s.'s delay would jump where that delay jumps from one local minimum to
+        another).
     """
     check_uniform_sampling(t_s, acceleration=accel_mps2, reference=reference_mps2)
     t = np.asarray(t_s, dtype=float)
@@ -100,16 +183,50 @@ def event_residual(t_s, accel_mps2, reference_mps2, t_event_s: float, t_stop_s: 
     ref = np.asarray(reference_mps2, dtype=float)
     last = t_stop_s >= t[-1]
     window = (t >= t_event_s) & ((t <= t_stop_s) if last else (t < t_stop_s))
-    if np.count_nonzero(window) < 2:
-        return math.nan, math.nan
-    d = ((a[window] - _pre_event_level(t, a, t_event_s))
-         - (ref[window] - _pre_event_level(t, ref, t_event_s)))
-    # weighted_signal starts the filter in the steady state of its first sample: a leading 0
-    # (the deviation before the event) starts it at rest; its own output is dropped.
-    tw = np.concatenate([[t[window][0] - (t[1] - t[0])], t[window]])
-    d_w = weighted_signal(tw, np.concatenate([[0.0], d]), weighting)[1:]
+    n = int(np.count_nonzero(window))
+    if n < 2:
+        return math.nan, math.nan, 0
     dt = float(t[1] - t[0])
-    return float(np.sqrt(np.mean(d_w**2))), float((np.sum(d_w**4) * dt) ** 0.25)
+    t_w = t[window]
+    # Weighting is linear and time-invariant and both signals are at rest before the event, so
+    # the weighted deviation from the delayed reference is the difference of the weighted
+    # signals with the weighted reference delayed.
+    a_w = _weighted_at_rest(t_w, _at_rest_after(t, a, t_event_s, window), weighting)
+    r_w = _weighted_at_rest(t_w, _at_rest_after(t, ref, t_event_s, window), weighting)
+    if shift_samples is None:
+        most = min(int(round(max_alignment_s / dt)), n - 1)
+        shift = _best_delay(a_w, r_w, most, 2)
+        shift_4 = _best_delay(a_w, r_w, most, 4)
+    else:
+        shift = shift_4 = int(shift_samples)
+    rms = float(np.sqrt(np.mean(_deviation(a_w, r_w, shift) ** 2)))
+    vdv = float((np.sum(_deviation(a_w, r_w, shift_4) ** 4) * dt) ** 0.25)
+    return rms, vdv, shift
+
+
+def _deviation(a_w: np.ndarray, r_w: np.ndarray, shift: int) -> np.ndarray:
+    return a_w - np.concatenate([np.zeros(shift), r_w[:r_w.size - shift]])
+
+
+def _best_delay(a_w: np.ndarray, r_w: np.ndarray, most: int, power: int) -> int:
+    """The delay ``j`` in ``0 .. most`` [samples] minimising ``sum_k (a_w[k] - r_w[k-j])^power``
+    (power 2 or 4), from correlations: the binomial expansion turns every delay's sum into
+    correlations of powers of the two signals (one FFT-sized product each, not one pass per
+    delay). The chosen delay's own sum is then computed directly by the caller."""
+    n = a_w.size
+
+    def corr(x, y):  # sum_k x[k] y[k-j], j = 0..most
+        return scipy.signal.correlate(x, y, mode="full")[n - 1:n + most]
+
+    def tail(y):  # sum_{k < n-j} y[k], j = 0..most
+        return np.cumsum(y)[::-1][:most + 1]
+
+    if power == 2:
+        cost = tail(r_w**2) - 2.0 * corr(a_w, r_w)
+    else:
+        cost = (-4.0 * corr(a_w**3, r_w) + 6.0 * corr(a_w**2, r_w**2)
+                - 4.0 * corr(a_w, r_w**3) + tail(r_w**4))
+    return int(np.argmin(cost))
 
 
 def residual_scores(t_s, seat_mps2, back_mps2, ref_seat_mps2, ref_back_mps2,
@@ -134,7 +251,8 @@ def residual_scores(t_s, seat_mps2, back_mps2, ref_seat_mps2, ref_back_mps2,
     out = {}
     for label, start, stop in windows:
         keys = RESIDUAL_KEYS[label]
-        out[keys["wd_rms"]], out[keys["wd_vdv"]] = event_residual(
+        out[keys["wd_rms"]], out[keys["wd_vdv"]], _ = event_residual(
             t_s, seat_mps2, ref_seat_mps2, start, stop, "Wd")
-        out[keys["wc_rms"]], _ = event_residual(t_s, back_mps2, ref_back_mps2, start, stop, "Wc")
+        out[keys["wc_rms"]], _, _ = event_residual(t_s, back_mps2, ref_back_mps2, start, stop,
+                                                   "Wc")
     return out

@@ -9,7 +9,7 @@ the seat accelerations of :func:`throttlectl.evaluation.seat.seat_accelerations`
   signals, with the weightings of :mod:`throttlectl.evaluation.comfort`;
 * residual vibration per event (:mod:`throttlectl.evaluation.residual`): Wd r.m.s. and VDV of the
   seat's, Wc r.m.s. of the seat back's deviation from the strategy-independent reference response
-  (a rigid car with an ideal engine delivering the demanded torque). Continuous in every design
+  (a rigid car whose engine answers the demanded torque through the plant's own air path). Continuous in every design
   parameter; ``residual_wd_rms_mps2`` is the default objective of ``tune``, ``pareto`` and
   ``schedule``;
 * shape measures (peak-to-peak of the first oscillation of seat and seat back, overshoot, decay
@@ -341,8 +341,8 @@ def score(result, seat=None) -> Scores:
         pedal ``events`` (``tip_in``, ``tip_out`` [s]), and for the demanded acceleration and
         the reference response ``signals["torque_demand_Nm"]``, ``signals["drag_torque_Nm"]``
         and ``metadata["rigid_body_path"]`` (:mod:`throttlectl.evaluation.demand`,
-        :mod:`throttlectl.evaluation.residual`), for the response time's dead time
-        ``metadata["simulated_torque_path"]``, for the p2p window ``metadata["first_mode_hz"]``.
+        :mod:`throttlectl.evaluation.residual`), for the reference's air path and the response
+        time's dead time ``metadata["simulated_torque_path"]``, for the p2p window ``metadata["first_mode_hz"]``.
     seat : SeatModel, optional
         Body/seat transfer functions (:mod:`throttlectl.evaluation.seat`); default
         :meth:`~throttlectl.evaluation.seat.SeatModel.default`.
@@ -380,8 +380,10 @@ def score(result, seat=None) -> Scores:
         events = {k: result.events[k] for k in EVENT_LABELS if k in result.events}
         responses = event_responses(result.t_s, lowpass_fig31(result.t_s, seat_acc), events,
                                     demand, load, path, dead_time_s=dead_time)
-        reference = seat_accelerations(result.t_s, reference_vehicle_accel(path, demand, load),
-                                       model)
+        reference = seat_accelerations(
+            result.t_s, reference_vehicle_accel(path, demand, load, result.t_s,
+                                                result.metadata.get("simulated_torque_path")),
+            model)
     demanded = responses["tip_in"].demanded_mps2 if "tip_in" in responses else None
     first_hz = result.metadata.get("first_mode_hz")
     values = score_manoeuvre(result.t_s, seat_acc, back, t_in, t_out, demanded_mps2=demanded,
