@@ -27,6 +27,7 @@ class _Parser(argparse.ArgumentParser):
 def _commands() -> dict[str, tuple[Callable, Callable]]:
     from throttlectl.cli import commands as c
     from throttlectl.cli import listing
+    from throttlectl.cli import robustness as r
     from throttlectl.cli import tuning as t
 
     return {
@@ -39,6 +40,7 @@ def _commands() -> dict[str, tuple[Callable, Callable]]:
         "tune": (t.add_tune_arguments, t.run_tune),
         "pareto": (t.add_pareto_arguments, t.run_pareto),
         "schedule": (t.add_schedule_arguments, t.run_schedule),
+        "robustness": (r.add_robustness_arguments, r.run_robustness),
         "list": (listing.add_list_arguments, listing.run_list),
     }
 

@@ -130,16 +130,8 @@ def sweep(plant: str, controllers: Sequence[str], gears: Sequence[int], rpms: Se
     from throttlectl.plant.spec import load_plant_spec
 
     cases = sweep_cases(plant, controllers, gears, rpms, manoeuvre, settings)
-    kind, _, address = executor.partition(":")
-    if kind not in EXECUTORS:
-        raise SimulationError(f"unknown executor {executor!r} (serial, local, dask[:ADDRESS])")
-    tick = progress or (lambda n: None)
-    if kind == "serial":
-        rows = _run_serial(cases, tick)
-    elif kind == "local":
-        rows = _run_local(cases, tick)
-    else:
-        rows = _run_dask(cases, address or None, tick)
+    kind = executor.partition(":")[0]
+    rows = run_items(sweep_row, cases, executor, progress)
     spec = load_plant_spec(plant)
     meta = {"plant": spec.name, "plant_file": spec.path, "plant_file_sha256": spec.file_hash,
             "manoeuvre": manoeuvre, "controllers": list(controllers), "gears": list(gears),
@@ -148,30 +140,63 @@ def sweep(plant: str, controllers: Sequence[str], gears: Sequence[int], rpms: Se
     return SweepResult(rows, meta)
 
 
-def _run_serial(cases, tick):
+def run_items(function: Callable, items: Sequence, executor: str = "local",
+              progress: Callable[[int], None] | None = None, workers: int | None = None) -> list:
+    """``[function(item) for item in items]`` on one of :data:`EXECUTORS`, in item order.
+
+    The executors of :func:`sweep`, for any study whose unit of work is a module-level function
+    of a picklable item (a :class:`Case`, or a sample of a robustness study).
+
+    Parameters
+    ----------
+    function : callable
+        Module-level (workers unpickle it).
+    items : sequence
+    executor : str
+        ``"serial"``, ``"local"`` or ``"dask"`` / ``"dask:ADDRESS"`` (see :func:`sweep`).
+    progress : callable, optional
+        Called with the number of items finished since the last call.
+    workers : int, optional
+        Local processes (``local``) or workers of the local Dask cluster (``dask`` without an
+        address); default the number of cores (at most 2 for Dask).
+    """
+    kind, _, address = executor.partition(":")
+    if kind not in EXECUTORS:
+        raise SimulationError(f"unknown executor {executor!r} (serial, local, dask[:ADDRESS])")
+    if workers is not None and workers < 1:
+        raise SimulationError(f"workers must be >= 1, found {workers}")
+    tick = progress or (lambda n: None)
+    if kind == "serial":
+        return _run_serial(function, items, tick)
+    if kind == "local":
+        return _run_local(function, items, tick, workers)
+    return _run_dask(function, items, address or None, tick, workers)
+
+
+def _run_serial(function, items, tick):
     rows = []
-    for case in cases:
-        rows.append(sweep_row(case))
+    for item in items:
+        rows.append(function(item))
         tick(1)
     return rows
 
 
-def _run_local(cases, tick):
+def _run_local(function, items, tick, workers=None):
     from throttlectl.studies.workers import run_local
 
-    workers = min(len(cases), os.cpu_count() or 1)
+    workers = min(len(items), workers or os.cpu_count() or 1)
     if workers <= 1:
-        return _run_serial(cases, tick)
+        return _run_serial(function, items, tick)
     # Workers die with this process and are terminated, not waited for, on an interrupt.
-    return run_local(sweep_row, cases, tick, workers,
-                     chunksize=max(1, len(cases) // (4 * workers)))
+    return run_local(function, items, tick, workers,
+                     chunksize=max(1, len(items) // (4 * workers)))
 
 
 #: How long a Dask cluster may have no worker at all before the sweep gives up [s].
 DASK_NO_WORKER_TIMEOUT_S = 30.0
 
 
-def _run_dask(cases, address, tick):
+def _run_dask(function, cases, address, tick, workers=None):
     import multiprocessing
 
     try:
@@ -183,7 +208,7 @@ def _run_dask(cases, address, tick):
     ours = set(multiprocessing.active_children())
     try:
         if address is None:
-            cluster = LocalCluster(n_workers=min(2, os.cpu_count() or 1), threads_per_worker=1,
+            cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1), threads_per_worker=1,
                                    processes=True, dashboard_address=None)
             client = Client(cluster)
         else:
@@ -193,7 +218,7 @@ def _run_dask(cases, address, tick):
                 raise SimulationError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
         futures = []
         try:
-            futures = client.map(sweep_row, cases, pure=False)
+            futures = client.map(function, cases, pure=False)
             pending = as_completed(futures)
             done = 0
             workerless_since = None
