@@ -1,7 +1,7 @@
 """The figure of a robustness study (:mod:`throttlectl.studies.robustness`).
 
 Left: the comfort score of every run, per strategy (box plot with the runs on top; unhealthy runs
-as red crosses). Right: the same score against the parameter that moves it most (largest
+as black crosses). Right: the same score against the parameter that moves it most (largest
 Spearman ``|rho|`` over the strategies), one colour per strategy. matplotlib's object API only
 (:class:`matplotlib.figure.Figure`, the Agg canvas on save; no pyplot, no ``matplotlib.use``).
 """
@@ -51,7 +51,7 @@ def plot_robustness(study, path: str | Path) -> Path:
             ax_box.plot(x[ok & healthy], y[ok & healthy], ".", color=f"C{k}", alpha=0.6)
             bad = ok & ~healthy
             if bad.any():
-                ax_box.plot(x[bad], y[bad], "x", color="red",
+                ax_box.plot(x[bad], y[bad], "x", color="black",
                             label=None if labelled else "unhealthy run")
                 labelled = True
             if parameter is not None:

@@ -150,9 +150,37 @@ class SampleJob:
     linear: bool = False
 
 
-def run_sample(job: SampleJob) -> list[dict]:
+#: Nominal designs kept per process (see :func:`nominal_design`).
+DESIGN_MEMO_SIZE = 64
+_DESIGNS: dict[tuple, Any] = {}
+
+
+def nominal_design(nominal, controller: str, gear, engine_speed_rpm):
+    """The strategy ``controller`` designed on the nominal plant at an operating point, through
+    :func:`throttlectl.studies.pipeline.prepare` (the design plant of ``Case.design_plant``).
+
+    Every sample at the same gear and speed gets the same design, so it is made once per process
+    and handed to :func:`~throttlectl.studies.pipeline.run_case` as a built strategy; the runs
+    are sequential within a process and ``simulate`` resets the strategy at the start of each, so
+    a reused design gives the numbers of a fresh one (tested). Keyed by the nominal file's hash.
+    """
+    from throttlectl.studies.case import Case
+    from throttlectl.studies.pipeline import prepare
+
+    key = (nominal.path, nominal.file_hash, controller, gear, engine_speed_rpm)
+    if key not in _DESIGNS:
+        if len(_DESIGNS) >= DESIGN_MEMO_SIZE:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = prepare(Case(nominal, gear=gear, engine_speed_rpm=engine_speed_rpm,
+                                     strategy=controller, linear=True, label=controller)).strategy
+    return _DESIGNS[key]
+
+
+def run_sample(job: SampleJob, reuse_designs: bool = True) -> list[dict]:
     """Run every strategy of a sample through :func:`~throttlectl.studies.pipeline.run_case`:
-    simulated on the varied plant, designed on the nominal one at the sample's operating point.
+    simulated on the varied plant, designed on the nominal one at the sample's operating point
+    (:func:`nominal_design`; ``reuse_designs=False`` designs afresh in the run's own
+    ``prepare``).
 
     Returns one record per strategy: ``{"sample", "controller", "parameters", "scores",
     "healthy", "health"}`` (module-level so that workers can pickle it)."""
@@ -161,11 +189,14 @@ def run_sample(job: SampleJob) -> list[dict]:
     from throttlectl.studies.pipeline import run_case
 
     varied = with_parameters(job.nominal, job.values)
+    gear, rpm = varied.gear, varied.engine_speed_rpm
     out = []
     for controller in job.controllers:
-        res = run_case(Case(varied, gear=varied.gear, engine_speed_rpm=varied.engine_speed_rpm,
-                            strategy=controller, manoeuvre=job.manoeuvre, settings=job.settings,
-                            linear=job.linear, design_plant=job.nominal, label=controller))
+        strategy = (nominal_design(job.nominal, controller, gear, rpm) if reuse_designs
+                    else controller)
+        res = run_case(Case(varied, gear=gear, engine_speed_rpm=rpm, strategy=strategy,
+                            manoeuvre=job.manoeuvre, settings=job.settings, linear=job.linear,
+                            design_plant=job.nominal, label=controller))
         out.append({"sample": job.index, "controller": controller,
                     "parameters": dict(job.values), "scores": dict(res.scores),
                     "healthy": res.healthy,

@@ -1,0 +1,84 @@
+"""Speed of ``throttlectl robustness`` (issue 11: 5 strategies x 64 samples in under 60 s on 2 cores).
+
+Run on demand (not part of the test suite):
+
+    python benchmarks/robustness_speed.py [--repeat 2] [--samples 64] [--executor local]
+
+Times, wall clock, the command as a user runs it (a fresh interpreter: imports, process pool,
+designs, runs, summary)::
+
+    throttlectl robustness --controllers none,notch_auto,zv_auto,active_damping,mpc --samples 64 --json
+
+on the default plant and the default parameter set, and as the peer the same runs (the same
+samples, 5 x 64 cases) made one :func:`~throttlectl.studies.pipeline.run_case` at a time,
+serially, in this process, each case designing its strategy afresh in its own ``prepare`` (the
+obvious loop a study would be without the executors and the design reuse). The peer is timed
+after a warm-up case, so its imports are not counted. Prints one JSON line: every wall time [s],
+their best, and ``peer_over_cli`` (how many times longer the serial loop takes). Other processes
+on the machine share the cores: run it more than once (``--repeat``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+CONTROLLERS = "none,notch_auto,zv_auto,active_damping,mpc"
+
+
+def time_cli(samples: int, executor: str) -> tuple[float, dict]:
+    cmd = [sys.executable, "-m", "throttlectl.cli.main", "robustness", "--controllers",
+           CONTROLLERS, "--samples", str(samples), "--executor", executor, "--json"]
+    t0 = time.perf_counter()
+    done = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return time.perf_counter() - t0, json.loads(done.stdout)
+
+
+def time_serial_peer(samples: int) -> float:
+    from throttlectl.plant.variation import with_parameters
+    from throttlectl.studies.case import Case
+    from throttlectl.studies.pipeline import plant_spec, run_case
+    from throttlectl.studies.robustness import (DEFAULT_MANOEUVRE, latin_hypercube,
+                                                parameter_ranges)
+    from throttlectl.cli.commands import DEFAULT_PLANT
+
+    nominal = plant_spec(DEFAULT_PLANT)
+    ranges, _ = parameter_ranges(nominal)
+    points = latin_hypercube(ranges, samples, seed=0)
+    run_case(Case(nominal, strategy="mpc", manoeuvre=DEFAULT_MANOEUVRE))  # warm-up
+    t0 = time.perf_counter()
+    for values in points:
+        varied = with_parameters(nominal, values)
+        for c in CONTROLLERS.split(","):
+            run_case(Case(varied, gear=varied.gear, engine_speed_rpm=varied.engine_speed_rpm,
+                          strategy=c, manoeuvre=DEFAULT_MANOEUVRE, design_plant=nominal))
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--samples", type=int, default=64)
+    parser.add_argument("--executor", default="local")
+    args = parser.parse_args()
+    cli, peer = [], []
+    out = None
+    for _ in range(args.repeat):
+        wall, out = time_cli(args.samples, args.executor)
+        cli.append(round(wall, 2))
+        peer.append(round(time_serial_peer(args.samples), 2))
+    print(json.dumps({
+        "benchmark": "robustness_speed", "controllers": CONTROLLERS, "samples": args.samples,
+        "runs": args.samples * len(CONTROLLERS.split(",")), "executor": args.executor,
+        "cpu_count": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2),
+        "cli_wall_s": cli, "cli_best_s": min(cli), "serial_run_case_wall_s": peer,
+        "serial_run_case_best_s": min(peer), "peer_over_cli": round(min(peer) / min(cli), 2),
+        "target_s": 60.0, "parameters": [p["parameter"] for p in out["parameters"]]}))
+
+
+if __name__ == "__main__":
+    main()
