@@ -319,3 +319,15 @@ def test_cli_bad_input_one_line_exit_2(capsys, tmp_path, argv, match):
     assert code == 2 and out == ""
     assert len(err.strip().splitlines()) == 1 and match in err
     assert not out_dir.exists()
+
+
+def test_stiffness_the_truth_plant_replaces_is_not_varied_silently():
+    nonlinear = load_plant_spec("genta_ex31_1_nonlinear")
+    ranges, skipped = rb.parameter_ranges(nonlinear, linear=False)
+    assert "clutch.stiffness_Nm_per_rad" not in [r.name for r in ranges]
+    assert skipped[0]["parameter"] == "clutch.stiffness_Nm_per_rad"
+    assert "[nonlinear.elements.clutch]" in skipped[0]["reason"]
+    with pytest.raises(PlantFileError, match="changes only the linear plant"):
+        rb.parameter_ranges(nonlinear, ["clutch.stiffness_Nm_per_rad=-30%:+30%"], linear=False)
+    ranges, _ = rb.parameter_ranges(nonlinear, ["clutch.stiffness_Nm_per_rad=-30%:+30%"])
+    assert ranges[0].name == "clutch.stiffness_Nm_per_rad"  # the linear plant sees it

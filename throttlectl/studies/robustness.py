@@ -51,7 +51,7 @@ SENSITIVITY_METHOD = "spearman"
 
 
 # ---- parameters and samples -----------------------------------------------------------------
-def parameter_ranges(plant, vary: Sequence[str] | None = None):
+def parameter_ranges(plant, vary: Sequence[str] | None = None, linear: bool = True):
     """The ranges of a study: ``vary`` (``NAME=LO:HI`` texts, :func:`~throttlectl.plant.
     variation.parse_range`), or the default set :data:`DEFAULT_VARY`.
 
@@ -60,14 +60,21 @@ def parameter_ranges(plant, vary: Sequence[str] | None = None):
     ranges : list of ParameterRange
     skipped : list of dict
         Default parameters the plant does not have (``{"parameter", "reason"}``; e.g. the
-        torque-path delay on an ideal torque path). A range given in ``vary`` is never skipped:
-        a bad one is an error.
+        torque-path delay on an ideal torque path), or that the simulated plant does not see
+        (:func:`unseen_reason`). A range given in ``vary`` is never skipped: a bad one is an
+        error.
+    linear : bool
+        The runs simulate the linear plant (else the truth plant of a file with ``[nonlinear]``).
     """
     from throttlectl.plant.variation import parse_range, resolve
 
     spec = _spec(plant)
     if vary:
         ranges = [parse_range(spec, text) for text in vary]
+        for r in ranges:
+            reason = unseen_reason(spec, r.name, linear)
+            if reason:
+                raise PlantFileError(spec.path, r.name, reason)
         names = [r.name for r in ranges]
         if len(set(names)) != len(names):
             dup = next(n for n in names if names.count(n) > 1)
@@ -83,7 +90,30 @@ def parameter_ranges(plant, vary: Sequence[str] | None = None):
             ranges.append(parse_range(spec, text))
         except PlantFileError as exc:
             skipped.append({"parameter": name, "reason": exc.reason})
+            continue
+        reason = unseen_reason(spec, name, linear)
+        if reason:
+            ranges.pop()
+            skipped.append({"parameter": name, "reason": reason})
     return ranges, skipped
+
+
+def unseen_reason(spec, name: str, linear: bool) -> str | None:
+    """Why the simulated plant would not see a change of ``name``, or None.
+
+    The truth plant (:mod:`throttlectl.plant.nonlinear`) replaces the stiffness of an element
+    with a staged clutch damper in ``[nonlinear.elements.<name>]`` by the stages' own
+    stiffnesses; the element's ``stiffness_Nm_per_rad`` then shapes only the linear plant.
+    """
+    element, _, key = name.rpartition(".")
+    table = ((spec.nonlinear or {}).get("elements") or {}).get(element)
+    if (not linear and key == "stiffness_Nm_per_rad" and isinstance(table, Mapping)
+            and "drive_stiffness_Nm_per_rad" in table):
+        return (f"the truth plant's {element!r} is the staged clutch damper of "
+                f"[nonlinear.elements.{element}] (drive_/coast_stiffness_Nm_per_rad), so "
+                f"{name} changes only the linear plant, which the runs do not simulate "
+                "(use --linear, or vary the stages in the plant file)")
+    return None
 
 
 def latin_hypercube(ranges, samples: int, seed: int = 0) -> list[dict[str, Any]]:
@@ -162,18 +192,33 @@ def nominal_design(nominal, controller: str, gear, engine_speed_rpm):
     Every sample at the same gear and speed gets the same design, so it is made once per process
     and handed to :func:`~throttlectl.studies.pipeline.run_case` as a built strategy; the runs
     are sequential within a process and ``simulate`` resets the strategy at the start of each, so
-    a reused design gives the numbers of a fresh one (tested). Keyed by the nominal file's hash.
+    a reused design gives the numbers of a fresh one (tested). Keyed by the SHA-256 of the
+    nominal plant file and of the controller file, so an edited file is designed afresh.
     """
     from throttlectl.studies.case import Case
     from throttlectl.studies.pipeline import prepare
 
-    key = (nominal.path, nominal.file_hash, controller, gear, engine_speed_rpm)
+    key = (nominal.path, nominal.file_hash, controller, _controller_digest(controller), gear,
+           engine_speed_rpm)
     if key not in _DESIGNS:
         if len(_DESIGNS) >= DESIGN_MEMO_SIZE:
             _DESIGNS.pop(next(iter(_DESIGNS)))
         _DESIGNS[key] = prepare(Case(nominal, gear=gear, engine_speed_rpm=engine_speed_rpm,
                                      strategy=controller, linear=True, label=controller)).strategy
     return _DESIGNS[key]
+
+
+def _controller_digest(controller) -> str:
+    import hashlib
+
+    from throttlectl.errors import ControllerFileError
+    from throttlectl.io.bundled import resolve_bundled
+
+    try:
+        return hashlib.sha256(resolve_bundled(controller, "controllers", ControllerFileError)
+                              .read_bytes()).hexdigest()
+    except (ControllerFileError, OSError):
+        return ""  # not a file (validated by prepare, which reports it)
 
 
 def run_sample(job: SampleJob, reuse_designs: bool = True) -> list[dict]:
@@ -247,7 +292,7 @@ def robustness(plant, controllers: Sequence[str], vary: Sequence[str] | None = N
     if design not in ("lhs", "grid"):
         raise SimulationError(f"unknown sampling design {design!r} (lhs, grid)")
     get_manoeuvre(manoeuvre)
-    ranges, skipped = parameter_ranges(spec, vary)
+    ranges, skipped = parameter_ranges(spec, vary, linear=linear or not spec.nonlinear)
     points = latin_hypercube(ranges, samples, seed) if design == "lhs" else grid(ranges, samples)
     for c in controllers:  # a bad controller fails before any work is done
         prepare(Case(spec, strategy=c, manoeuvre=manoeuvre, settings=settings, linear=True,
