@@ -13,9 +13,11 @@ on the default plant and the default parameter set, and as the peer the same run
 samples, 5 x 64 cases) made one :func:`~throttlectl.studies.pipeline.run_case` at a time,
 serially, in this process, each case designing its strategy afresh in its own ``prepare`` (the
 obvious loop a study would be without the executors and the design reuse). The peer is timed
-after a warm-up case, so its imports are not counted. Prints one JSON line: every wall time [s],
-their best, and ``peer_over_cli`` (how many times longer the serial loop takes). Other processes
-on the machine share the cores: run it more than once (``--repeat``).
+after a warm-up case, so its imports are not counted. Prints one JSON line: every wall time [s]
+and its best, the CPU time of each [s] (the command's with its workers': what the study costs
+whatever else runs on the machine), and ``peer_over_cli_per_repeat`` (how many times longer the
+serial loop took than the command run just before it). Other processes on the machine share the
+cores: run it more than once (``--repeat``) and read the CPU times.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -30,15 +33,22 @@ import time
 CONTROLLERS = "none,notch_auto,zv_auto,active_damping,mpc"
 
 
-def time_cli(samples: int, executor: str) -> tuple[float, dict]:
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def time_cli(samples: int, executor: str) -> tuple[float, float, dict]:
+    """Wall time [s], CPU time of the command and its workers [s], and its JSON output."""
     cmd = [sys.executable, "-m", "throttlectl.cli.main", "robustness", "--controllers",
            CONTROLLERS, "--samples", str(samples), "--executor", executor, "--json"]
-    t0 = time.perf_counter()
+    cpu0, t0 = _children_cpu_s(), time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, check=True)
-    return time.perf_counter() - t0, json.loads(done.stdout)
+    return time.perf_counter() - t0, _children_cpu_s() - cpu0, json.loads(done.stdout)
 
 
-def time_serial_peer(samples: int) -> float:
+def time_serial_peer(samples: int) -> tuple[float, float]:
+    """Wall and CPU time [s] of the serial loop."""
     from throttlectl.plant.variation import with_parameters
     from throttlectl.studies.case import Case
     from throttlectl.studies.pipeline import plant_spec, run_case
@@ -50,13 +60,13 @@ def time_serial_peer(samples: int) -> float:
     ranges, _ = parameter_ranges(nominal)
     points = latin_hypercube(ranges, samples, seed=0)
     run_case(Case(nominal, strategy="mpc", manoeuvre=DEFAULT_MANOEUVRE))  # warm-up
-    t0 = time.perf_counter()
+    cpu0, t0 = time.process_time(), time.perf_counter()
     for values in points:
         varied = with_parameters(nominal, values)
         for c in CONTROLLERS.split(","):
             run_case(Case(varied, gear=varied.gear, engine_speed_rpm=varied.engine_speed_rpm,
                           strategy=c, manoeuvre=DEFAULT_MANOEUVRE, design_plant=nominal))
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - cpu0
 
 
 def main() -> None:
@@ -65,18 +75,23 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--executor", default="local")
     args = parser.parse_args()
-    cli, peer = [], []
+    cli, cli_cpu, peer, peer_cpu, ratios = [], [], [], [], []
     out = None
     for _ in range(args.repeat):
-        wall, out = time_cli(args.samples, args.executor)
+        wall, cpu, out = time_cli(args.samples, args.executor)
         cli.append(round(wall, 2))
-        peer.append(round(time_serial_peer(args.samples), 2))
+        cli_cpu.append(round(cpu, 2))
+        p_wall, p_cpu = time_serial_peer(args.samples)
+        peer.append(round(p_wall, 2))
+        peer_cpu.append(round(p_cpu, 2))
+        ratios.append(round(p_wall / wall, 2))  # the pair ran back to back: similar load
     print(json.dumps({
         "benchmark": "robustness_speed", "controllers": CONTROLLERS, "samples": args.samples,
         "runs": args.samples * len(CONTROLLERS.split(",")), "executor": args.executor,
         "cpu_count": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2),
-        "cli_wall_s": cli, "cli_best_s": min(cli), "serial_run_case_wall_s": peer,
-        "serial_run_case_best_s": min(peer), "peer_over_cli": round(min(peer) / min(cli), 2),
+        "cli_wall_s": cli, "cli_best_s": min(cli), "cli_cpu_s": cli_cpu,
+        "serial_run_case_wall_s": peer, "serial_run_case_best_s": min(peer),
+        "serial_run_case_cpu_s": peer_cpu, "peer_over_cli_per_repeat": ratios,
         "target_s": 60.0, "parameters": [p["parameter"] for p in out["parameters"]]}))
 
 
