@@ -37,6 +37,11 @@ import numpy as np
 
 from throttlectl.errors import PlantFileError, SimulationError
 from throttlectl.io.provenance import json_number, json_numbers, package_versions
+from throttlectl.studies.sampling import grid, latin_hypercube
+
+__all__ = ["DEFAULT_MANOEUVRE", "DEFAULT_VARY", "HIGHER_IS_BETTER", "RobustnessResult",
+           "SampleJob", "grid", "latin_hypercube", "nominal_design", "parameter_ranges",
+           "robustness", "run_sample", "score_statistics", "sensitivity", "summarize"]
 
 DEFAULT_MANOEUVRE = "tip_in_tip_out"
 DEFAULT_VARY = ("clutch.stiffness_Nm_per_rad=-30%:+30%", "vehicle.mass_kg=950:1400",
@@ -50,7 +55,7 @@ is one today; the frequency keys (``*_hz``) are no cost either way and are left 
 SENSITIVITY_METHOD = "spearman"
 
 
-# ---- parameters and samples -----------------------------------------------------------------
+# ---- parameters ---------------------------------------------------------------------------
 def parameter_ranges(plant, vary: Sequence[str] | None = None, linear: bool = True):
     """The ranges of a study: ``vary`` (``NAME=LO:HI`` texts, :func:`~throttlectl.plant.
     variation.parse_range`), or the default set :data:`DEFAULT_VARY`.
@@ -114,55 +119,6 @@ def unseen_reason(spec, name: str, linear: bool) -> str | None:
                 f"{name} changes only the linear plant, which the runs do not simulate "
                 "(use --linear, or vary the stages in the plant file)")
     return None
-
-
-def latin_hypercube(ranges, samples: int, seed: int = 0) -> list[dict[str, Any]]:
-    """``samples`` points of a seeded Latin hypercube over ``ranges``.
-
-    Each continuous parameter has exactly one point in each of ``samples`` equal strata of its
-    range (``LatinHypercube(d, seed=seed)``, scrambled: a random point inside its stratum). An
-    integer parameter of ``m`` values takes ``lo + floor(u m)`` for the hypercube's ``u`` in
-    [0, 1): each whole number equally likely, the strata kept as far as ``samples`` and ``m``
-    allow.
-    """
-    from scipy.stats import qmc
-
-    _check_samples(samples, ranges)
-    u = qmc.LatinHypercube(d=len(ranges), seed=seed).random(samples)
-    return [{r.name: _from_unit(r, u[i, j]) for j, r in enumerate(ranges)}
-            for i in range(samples)]
-
-
-def grid(ranges, samples: int) -> list[dict[str, Any]]:
-    """A full grid: ``k = max(2, floor(samples ** (1 / d)))`` evenly spaced levels per parameter
-    (an integer parameter: those levels rounded, repeats dropped, so at most its ``m`` values),
-    every combination once; so at most ``samples`` points unless ``2 ** d`` exceeds it."""
-    import itertools
-
-    _check_samples(samples, ranges)
-    k = max(2, int(math.floor(samples ** (1.0 / len(ranges)) + 1e-9)))
-    levels = []
-    for r in ranges:
-        values = np.linspace(r.low, r.high, k)
-        if r.integer:
-            levels.append(sorted({int(round(v)) for v in values}))
-        else:
-            levels.append([float(v) for v in values])
-    return [dict(zip((r.name for r in ranges), combo)) for combo in itertools.product(*levels)]
-
-
-def _from_unit(r, u: float):
-    if r.integer:
-        count = int(r.high) - int(r.low) + 1
-        return int(r.low) + min(int(math.floor(u * count)), count - 1)
-    return float(r.low + u * (r.high - r.low))
-
-
-def _check_samples(samples, ranges) -> None:
-    if not ranges:
-        raise SimulationError("nothing to vary: give at least one --vary NAME=LO:HI")
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise SimulationError(f"samples must be a whole number >= 1, found {samples!r}")
 
 
 # ---- running --------------------------------------------------------------------------------
