@@ -50,7 +50,7 @@ def run_robustness(args):
         raise SimulationError(f"unknown score {args.comfort!r} for --comfort")
     if args.samples < 1:
         raise SimulationError(f"--samples must be >= 1, found {args.samples}")
-    with progress_bar(args.samples, "robustness") as bar:
+    with progress_bar(None if args.grid else args.samples, "robustness") as bar:
         study = robustness(args.plant, controllers, args.vary, samples=args.samples,
                            design="grid" if args.grid else "lhs", seed=args.seed,
                            manoeuvre=args.manoeuvre, comfort=args.comfort,
