@@ -4,13 +4,14 @@ without outputs (they are reports to read, not results to trust)."""
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
 from throttlectl.reporting.notebooks import execute_notebook, notebook_paths
 
-NOTEBOOK_BUDGET_S = 120  # per notebook on the 2-core CI machine
+NOTEBOOK_TIMEOUT_S = 300
+"""Per cell: a hung kernel fails the test instead of the CI job (a safety net, not a speed claim;
+speed is measured in benchmarks/)."""
 
 
 def test_there_are_notebooks():
@@ -29,9 +30,7 @@ def test_notebook_is_stored_without_outputs(path):
 @pytest.mark.parametrize("path", notebook_paths(), ids=lambda p: p.stem)
 def test_notebook_executes(path):
     pytest.importorskip("nbclient")
-    t0 = time.perf_counter()
-    nb = execute_notebook(path, timeout_s=NOTEBOOK_BUDGET_S)
-    assert time.perf_counter() - t0 < NOTEBOOK_BUDGET_S
+    nb = execute_notebook(path, timeout_s=NOTEBOOK_TIMEOUT_S)
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors

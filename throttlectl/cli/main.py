@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from throttlectl.errors import ThrottlectlError
 
 EXIT_USAGE = 2
-_TERMINATED = False  # set by the SIGTERM handler: exit 143 instead of 130
+_SIGNALLED: str | None = None  # "interrupted" (SIGINT) or "terminated" (SIGTERM), once received
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,24 +67,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _terminate_like_interrupt() -> None:
-    """SIGTERM cleans up as Ctrl-C does: the KeyboardInterrupt unwinds every atomic output."""
+def _interrupt_on_signals() -> None:
+    """SIGINT and SIGTERM both unwind as a KeyboardInterrupt (every atomic output cleans up),
+    and are remembered: a library that turns the interrupt into another exception while it
+    unwinds (Dask's LocalCluster interrupted while starting raises an AssertionError) still ends
+    in one line and the signal's exit code."""
     import signal
 
     def handler(signum, frame):
-        global _TERMINATED
-        _TERMINATED = True
+        global _SIGNALLED
+        _SIGNALLED = "terminated" if signum == signal.SIGTERM else "interrupted"
         raise KeyboardInterrupt
 
     try:
         signal.signal(signal.SIGTERM, handler)
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            signal.signal(signal.SIGINT, handler)
     except ValueError:  # not the main thread (embedded use): leave the host's handlers alone
         pass
 
 
+def _signal_exit() -> int:
+    word = _SIGNALLED or "interrupted"
+    print(f"throttlectl: {word}", file=sys.stderr)
+    return 143 if word == "terminated" else 130
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``throttlectl`` console script."""
-    _terminate_like_interrupt()
+    _interrupt_on_signals()
     parser = build_parser()
     args = parser.parse_args(argv)
     from throttlectl.io.atomic import check_output_target, replace_existing_outputs
@@ -95,13 +106,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                 _note_input_arguments(args)
                 check_output_target(args.out)  # refuse before the work, not after it
             output = args.run(args)
+    except KeyboardInterrupt:
+        return _signal_exit()
     except ThrottlectlError as exc:
+        if _SIGNALLED:
+            return _signal_exit()
         print(f"throttlectl: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("throttlectl: terminated" if _TERMINATED else "throttlectl: interrupted",
-              file=sys.stderr)
-        return 143 if _TERMINATED else 130
+    except Exception:
+        if _SIGNALLED:  # raised while unwinding the interrupt
+            return _signal_exit()
+        raise
     if output is not None:
         if isinstance(output, (dict, list)):
             output = json.dumps(output, indent=2, allow_nan=False, default=_json_default)

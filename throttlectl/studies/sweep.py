@@ -196,6 +196,32 @@ def _run_local(function, items, tick, workers=None):
 DASK_NO_WORKER_TIMEOUT_S = 30.0
 
 
+def _silence_dask_logs() -> None:
+    # Tearing a cluster down under an interrupt makes distributed log the closed connections
+    # (and asyncio the tasks left behind) with tracebacks; the user asked to stop, one line says
+    # so.
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _abandon_local_cluster(ours) -> None:
+    """Interrupted: end the local cluster's worker processes now (its nannies would give each
+    4 s to finish its case; they die with this process anyway), and keep distributed's exit hook
+    from closing a cluster interrupted while it started (it asserts on the workers' state and
+    prints a traceback after our one line)."""
+    import atexit
+    import multiprocessing
+
+    _silence_dask_logs()
+    for proc in set(multiprocessing.active_children()) - ours:
+        proc.kill()
+    try:
+        from distributed.deploy.spec import close_clusters
+    except ImportError:
+        return
+    atexit.unregister(close_clusters)
+
+
 def _run_dask(function, cases, address, tick, workers=None):
     import multiprocessing
 
@@ -208,8 +234,13 @@ def _run_dask(function, cases, address, tick, workers=None):
     ours = set(multiprocessing.active_children())
     try:
         if address is None:
-            cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1), threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
+            try:
+                cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
+                                       threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+            except BaseException:
+                _abandon_local_cluster(ours)
+                raise
             client = Client(cluster)
         else:
             try:
@@ -240,16 +271,11 @@ def _run_dask(function, cases, address, tick, workers=None):
                         f"with {len(futures) - done} cases still to run; giving up")
             rows = client.gather(futures)
         except BaseException:
-            # Tearing the cluster down under an interrupt makes distributed log the closed
-            # connections with tracebacks; the user asked to stop, one line says so.
-            for name in ("distributed", "tornado"):
-                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
             if cluster is not None:
-                # Interrupted: end the local cluster's worker processes now (its nannies would
-                # give each 4 s to finish its case); they die with this process anyway.
-                for proc in set(multiprocessing.active_children()) - ours:
-                    proc.kill()
-            elif futures:
+                _abandon_local_cluster(ours)
+            else:
+                _silence_dask_logs()
+            if cluster is None and futures:
                 client.cancel(futures)  # a remote cluster: stop the work queued for us
             raise
         finally:
