@@ -65,7 +65,7 @@ def test_sweep_cli_writes_csv_and_heatmaps(tmp_path):
                  "--executor", "serial", "-o", str(out)]) == 0
     lines = (out / "sweep.csv").read_text().splitlines()
     assert len(lines) == 1 + 4 and lines[0].startswith("gear,engine_speed_rpm,controller")
-    assert (out / "heatmap_p2p_seat_accel_mps2.png").stat().st_size > 5000
+    assert (out / "heatmap_residual_wd_rms_mps2.png").stat().st_size > 5000
     assert main(["sweep", "--controllers", "none", "--gears", "7", "--rpm", "1500",
                  "-o", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()

@@ -190,7 +190,8 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controllers", required=True,
                    help="comma-separated controller files or bundled names, e.g. none,notch_auto,zv_auto")
     _add_run_arguments(p)
-    p.add_argument("--rank-by", default="p2p_seat_accel_mps2", help="score to rank by (lower is better)")
+    p.add_argument("--rank-by", default="residual_wd_rms_mps2",
+                   help="score to rank by (lower is better; default the residual vibration)")
     p.add_argument("-o", "--out", help="folder for the table, overlay plots and the comfort/response scatter")
     p.add_argument("--json", action="store_true", help='print {"results": [...]} as JSON')
 
@@ -288,7 +289,8 @@ def add_sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rpm", type=_float_list, required=True, help="e.g. 1500,2500")
     p.add_argument("--manoeuvre", default="tip_in_tip_out")
     p.add_argument("--executor", default="local", help="serial, local (default) or dask[:ADDRESS]")
-    p.add_argument("--score", default="p2p_seat_accel_mps2", help="score of the heat maps")
+    p.add_argument("--score", default="residual_wd_rms_mps2",
+                   help="score of the heat maps (default the residual vibration)")
     p.add_argument("-o", "--out", default="throttlectl-sweep", help="output folder")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
 

@@ -20,7 +20,9 @@ from throttlectl.io.tables import rows_to_csv
 from throttlectl.studies import pipeline, ranking
 from throttlectl.studies.case import Case
 
-DEFAULT_RANK_KEY = "p2p_seat_accel_mps2"
+DEFAULT_RANK_KEY = "residual_wd_rms_mps2"
+"""The residual vibration (continuous, never a floor): the comfort objective of every study
+(:data:`throttlectl.studies.families.DEFAULT_COMFORT`)."""
 TABLE_KEYS = ("p2p_seat_accel_mps2", "p2p_seat_accel_tip_out_mps2", "residual_wd_rms_mps2",
               "residual_wd_rms_tip_out_mps2", "iso_wd_rms_mps2",
               "vdv_mps175", "peak_jerk_mps3", "overshoot", "response_time_s")

@@ -71,7 +71,7 @@ class SweepResult:
         """``{"rows": [...], "metadata": {...}}`` (nan -> null)."""
         return {"rows": [json_numbers(r) for r in self.rows], "metadata": self.metadata}
 
-    def save(self, out_dir: str | Path, score: str = "p2p_seat_accel_mps2") -> Path:
+    def save(self, out_dir: str | Path, score: str = "residual_wd_rms_mps2") -> Path:
         """``sweep.csv``, ``sweep.json`` (metadata) and ``heatmap_<score>.png``, atomically."""
         from throttlectl.reporting.plots import plot_sweep_heatmaps
 
