@@ -12,19 +12,23 @@ The bundled example, ``logs/synthetic_ex31_1.*``, is this script's default outpu
 
     PYTHONPATH=. python tools/make_synthetic_log.py --out logs
 
-Perturbation (:data:`PERTURBATION`, names as the parameter-variation API spells them): clutch
-stiffness +25 % (the linear element and every drive and coast stage of the nonlinear clutch
-damper, so that the file's linear plant stays the local model of its nonlinear one) and the
-clutch's damping doubled. The bundled clutch has no viscous damping (``damping_Nms_per_rad`` is
-0); its dissipation is the dry friction of the damper (``friction_torque_Nm``) and the pre-sliding
-damping, and both are doubled.
+Perturbation (:data:`PERTURBATION`, names as :mod:`throttlectl.plant.variation` spells them,
+applied with its ``with_parameters``): the clutch stiffness +25 % -- the book's k_f, which is the
+linear element's ``clutch.stiffness_Nm_per_rad`` and the nonlinear clutch damper's main drive stage
+(``drive_stiffness_Nm_per_rad[1]``, the stage cruise and tip-in sit in), both scaled so that the
+file's linear plant stays the local model of its nonlinear one -- and the clutch's damping
+doubled. The bundled clutch has no viscous damping (``damping_Nms_per_rad`` is 0, and doubling 0
+changes nothing); its dissipation is the damper's dry friction (``friction_torque_Nm``, the
+hysteresis loop of Fig. 31.12b), which is doubled. (The pre-sliding damping sigma_1 is left alone:
+it acts only while the damper sticks, and doubling it changes the logged acceleration by 4e-5 m/s^2
+r.m.s., far below the accelerometer's noise -- no log could tell.) ``throttlectl fit`` recovers
+these two (``tests/test_fit.py``).
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
-import hashlib
 import math
 import sys
 from pathlib import Path
@@ -34,12 +38,10 @@ import numpy as np
 PLANT = "genta_ex31_1_nonlinear"
 PERTURBATION = {
     "clutch.stiffness_Nm_per_rad": 1.25,
-    "nonlinear.elements.clutch.drive_stiffness_Nm_per_rad": 1.25,
-    "nonlinear.elements.clutch.coast_stiffness_Nm_per_rad": 1.25,
+    "nonlinear.elements.clutch.drive_stiffness_Nm_per_rad[1]": 1.25,
     "nonlinear.elements.clutch.friction_torque_Nm": 2.0,
-    "nonlinear.elements.clutch.presliding_damping_Nms_per_rad": 2.0,
 }
-"""Parameter name -> factor applied to the bundled value (a list is scaled element-wise)."""
+"""Parameter name -> factor applied to the bundled value."""
 
 # channel: (quantity, unit, noise std in that unit, quantisation step, delay [s])
 CHANNELS = {
@@ -54,33 +56,15 @@ G = 9.80665
 
 
 def perturbed_plant(factors: dict[str, float]):
-    """The bundled truth plant's merged file with ``factors`` applied, parsed as a PlantSpec.
+    """The bundled truth plant with each named parameter scaled by its factor
+    (:func:`throttlectl.plant.variation.with_parameters`), and the base file chain's hash."""
+    from throttlectl.plant.spec import load_plant_spec
+    from throttlectl.plant.variation import parameter_value, with_parameters
 
-    Plain dict edits on :func:`throttlectl.plant.inheritance.read_plant_file`'s merged tables
-    (the one place to switch to :func:`throttlectl.plant.variation.with_parameters` once that is
-    on main): a name is a table path (``nonlinear.elements.clutch.friction_torque_Nm``) or the
-    name of an ``[[elements]]``/``[[nodes]]`` entry and its key (``clutch.stiffness_Nm_per_rad``).
-    """
-    from throttlectl.io.bundled import resolve_bundled
-    from throttlectl.plant.inheritance import chain_hash, read_plant_file
-    from throttlectl.plant.spec import parse_plant
-
-    data, chain = read_plant_file(resolve_bundled(PLANT, "plants"))
-    for name, factor in factors.items():
-        *where, key = name.split(".")
-        table = data
-        for part in where:
-            table = table.get(part) if isinstance(table, dict) else None
-        if not isinstance(table, dict) or key not in table:
-            entries = [e for kind in ("elements", "nodes") for e in data.get(kind, [])
-                       if e.get("name") == where[0]] if len(where) == 1 else []
-            if not entries or key not in entries[0]:
-                raise SystemExit(f"{PLANT}: no parameter {name!r} to perturb")
-            table = entries[0]
-        value = table[key]
-        table[key] = [v * factor for v in value] if isinstance(value, list) else value * factor
-    digest = hashlib.sha256((chain_hash(chain) + repr(sorted(factors.items()))).encode())
-    return parse_plant(data, f"{PLANT} (perturbed)", digest.hexdigest()), chain_hash(chain)
+    base = load_plant_spec(PLANT)
+    spec = with_parameters(base, {name: parameter_value(base, name) * factor
+                                  for name, factor in factors.items()})
+    return spec, base.file_hash
 
 
 def simulate_truth(spec, manoeuvre: str, duration_s: float):

@@ -5,7 +5,11 @@ A parameter is named as it appears in the plant file (``plants/README.md``, "Par
 * a table path and a key: ``vehicle.mass_kg``, ``operating_point.gear``,
   ``engine.torque_path.delay_crank_deg``, ``tire.magic_formula.K``, ``nonlinear.<...>.<key>``;
 * the ``name`` of a ``[[nodes]]`` or ``[[elements]]`` entry and a key: ``clutch.stiffness_Nm_per_rad``,
-  ``clutch.damping_Nms_per_rad``, ``wheel_shaft_1.stiffness_Nm_per_rad``, ``engine.inertia_kgm2``.
+  ``clutch.damping_Nms_per_rad``, ``wheel_shaft_1.stiffness_Nm_per_rad``, ``engine.inertia_kgm2``;
+* one value of an array of numbers, by its 0-based index: ``<name>[i]``, e.g.
+  ``nonlinear.elements.clutch.drive_stiffness_Nm_per_rad[1]`` (the nonlinear clutch damper's main
+  drive stage, which replaces ``clutch.stiffness_Nm_per_rad`` in the nonlinear plant: on a plant
+  with a ``clutch_damper``, the linear element's stiffness changes the linear model only).
 
 A name that could mean a table and an entry (``engine`` is a table and the engine node) means the
 one that has the key (``engine.max_torque_Nm``: the table; ``engine.inertia_kgm2``: the node); if
@@ -63,6 +67,7 @@ class Address:
     name: str
     container: tuple
     key: str
+    index: int | None = None
 
     @property
     def field(self) -> str:
@@ -70,6 +75,11 @@ class Address:
         if self.container[0] == "table":
             return ".".join((*self.container[1:], self.key))
         return f"{self.container[0]}[{self.container[1]}].{self.key}"
+
+    def value_in(self, data: Mapping[str, Any]):
+        """The value at this address in ``data`` (the array's element for an indexed name)."""
+        value = self.table_in(data)[self.key]
+        return value if self.index is None else value[self.index]
 
     @property
     def integer(self) -> bool:
@@ -170,6 +180,7 @@ def resolve(plant, name: str, value: Any = None) -> Address:
                              "<node or element name>.<key> (e.g. vehicle.mass_kg, "
                              "clutch.stiffness_Nm_per_rad)" + _suggest(spec, str(name)))
     *prefix, key = name.split(".")
+    key, index = _split_index(key)
     candidates: list[Address] = []
     table = data
     for part in prefix:
@@ -186,6 +197,8 @@ def resolve(plant, name: str, value: Any = None) -> Address:
                              f"{'.'.join(prefix)!r} in the plant file" + _suggest(spec, name))
     present = [a for a in candidates if key in a.table_in(data)]
     if len(present) == 1:
+        if index is not None:
+            return _indexed(spec, present[0], index)
         return _numeric(spec, present[0])
     if len(present) > 1:
         raise PlantFileError(spec.path, name, "ambiguous: " + _where(present) + " all have "
@@ -201,8 +214,32 @@ def resolve(plant, name: str, value: Any = None) -> Address:
                          + _suggest(spec, name))
 
 
+_INDEXED = re.compile(r"^(\w+)\[(\d+)\]$")
+
+
+def _split_index(key: str) -> tuple[str, int | None]:
+    """``drive_stiffness_Nm_per_rad[1]`` -> (``drive_stiffness_Nm_per_rad``, 1)."""
+    match = _INDEXED.match(key)
+    return (match.group(1), int(match.group(2))) if match else (key, None)
+
+
+def _indexed(spec, address: Address, index: int) -> Address:
+    value = address.table_in(spec.raw)[address.key]
+    if not isinstance(value, list) or not value or not all(_is_number(v) for v in value):
+        raise PlantFileError(spec.path, address.name, f"{address.field} is {value!r}, not an "
+                             "array of numbers to index")
+    if index >= len(value):
+        raise PlantFileError(spec.path, address.name, f"index {index} is past the end of "
+                             f"{address.field} ({len(value)} values: 0..{len(value) - 1})")
+    return Address(address.name, address.container, address.key, index)
+
+
 def _numeric(spec, address: Address) -> Address:
     value = address.table_in(spec.raw)[address.key]
+    if isinstance(value, list) and value and all(_is_number(v) for v in value):
+        raise PlantFileError(spec.path, address.name, f"is an array in the file "
+                             f"({address.field} = {value!r}); name one value by its index, "
+                             f"{address.name}[0] .. {address.name}[{len(value) - 1}]")
     if not _is_number(value):
         raise PlantFileError(spec.path, address.name, f"is {value!r} in the file "
                              f"({address.field}), not a number that can be varied")
@@ -249,7 +286,7 @@ def parameter_value(plant, name: str) -> float | int:
     except PlantFileError:
         address = None
     if address is not None:
-        return address.table_in(spec.raw)[address.key]
+        return address.value_in(spec.raw)
     *prefix, key = name.split(".")
     if len(prefix) == 1 and key in _ELEMENT_DEFAULTS:
         element = next((e for e in spec.elements if e.name == prefix[0]), None)
@@ -297,6 +334,8 @@ def with_parameters(plant, changes: Mapping[str, Any]):
         _write(data, address, value)
         clean[name] = value
         fields[address.field] = name
+        if address.index is not None:
+            fields[f"{address.field}[{address.index}]"] = name
     try:
         return parse_plant(data, source=spec.path,
                            file_hash=variation_hash(spec.file_hash, clean))
@@ -313,6 +352,11 @@ def _write(data: dict, address: Address, value) -> None:
     element given a viscous damping becomes a ``spring_damper`` (the format takes a damping only
     there); a damping of 0 leaves it a spring."""
     table = address.table_in(data)
+    if address.index is not None:
+        values = list(table[address.key])
+        values[address.index] = value
+        table[address.key] = values
+        return
     if (address.container[0] == "elements" and address.key == "damping_Nms_per_rad"
             and table.get("type") in ("spring", "spring_damper")):
         if value == 0:
