@@ -25,7 +25,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _commands() -> dict[str, tuple[Callable, Callable]]:
+    from throttlectl.cli import check as chk
     from throttlectl.cli import commands as c
+    from throttlectl.cli import fit as fit
     from throttlectl.cli import listing
     from throttlectl.cli import logs
     from throttlectl.cli import margins as m
@@ -45,6 +47,8 @@ def _commands() -> dict[str, tuple[Callable, Callable]]:
         "robustness": (r.add_robustness_arguments, r.run_robustness),
         "list": (listing.add_list_arguments, listing.run_list),
         "log": (logs.add_log_arguments, logs.run_log),
+        "check": (chk.add_check_arguments, chk.run_check),
+        "fit": (fit.add_fit_arguments, fit.run_fit),
         "margins": (m.add_margins_arguments, m.run_margins),
     }
 
