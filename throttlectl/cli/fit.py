@@ -16,10 +16,14 @@ def add_fit_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", required=True,
                    help="comma-separated parameter names as plants/README.md spells them "
                         "(clutch.stiffness_Nm_per_rad, "
-                        "nonlinear.elements.clutch.drive_stiffness_Nm_per_rad[1], ...)")
+                        "nonlinear.elements.clutch.friction_torque_Nm, ...); a+b ties two "
+                        "names to one fitted value")
     p.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI",
                    help="bounds of a fitted parameter, absolute (NAME=500:2000) or relative "
                         "(NAME=-50%%:+100%%); repeatable; default 0.2x..5x the initial value")
+    p.add_argument("--window", type=_window, metavar="START:END",
+                   help="fit only the log's samples START <= t < END [s] (the replay runs "
+                        "from the start): e.g. the tip-in, where a linear plant is a fair model")
     p.add_argument("--max-evaluations", type=int, default=60,
                    help="most replays the solver may make (default %(default)s)")
     p.add_argument("-o", "--out", help="folder for the fitted plant file (<plant>_fitted.toml), "
@@ -29,21 +33,31 @@ def add_fit_arguments(p: argparse.ArgumentParser) -> None:
                         '"residual_rms", "first_mode_hz": {"log", "fitted_plant"}, ...} as JSON')
 
 
+def _window(text: str) -> tuple[float, float]:
+    try:
+        start, end = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START:END in seconds, found {text!r}") from None
+    if not 0 <= start < end:
+        raise argparse.ArgumentTypeError(f"window {text!r}: need 0 <= START < END")
+    return start, end
+
+
 def run_fit(args):
     """Fit named plant-file parameters to a measured log (least squares on the replay)."""
     from throttlectl.io.atomic import atomic_directory
     from throttlectl.io.provenance import package_versions
     from throttlectl.plant.fitted_file import fitted_plant_text
-    from throttlectl.plant.variation import parse_range
     from throttlectl.reporting.log_plots import plot_log_overlay
-    from throttlectl.studies.grey_box import fit_parameters
+    from throttlectl.studies.grey_box import fit_parameters, parse_bounds
     from throttlectl.studies.log_check import check_log
 
     spec, path, cmap, log, manoeuvre = prepare_log(args)
-    names = [n.strip() for n in args.params.split(",") if n.strip()]
-    ranges = {r.name: r for r in (parse_range(spec, text) for text in args.bounds)}
+    names = ["+".join(m.strip() for m in n.split("+")) for n in args.params.split(",")
+             if n.strip()]
+    ranges = {r.name: r for r in (parse_bounds(spec, text) for text in args.bounds)}
     fit = fit_parameters(spec, manoeuvre, log, names, ranges, linear=args.linear,
-                         max_nfev=args.max_evaluations)
+                         max_nfev=args.max_evaluations, window_s=args.window)
     before = check_log(spec, manoeuvre, log, linear=args.linear)
     after = check_log(fit.spec, manoeuvre, log, linear=args.linear)
     record = {

@@ -4,6 +4,7 @@
 (``plants/README.md``): ``extends`` names the original (a bundled name, or its path relative to
 the folder the new file is written into), then
 
+* each member of a tied group (``a+b``, :mod:`throttlectl.studies.grey_box`) where it lives;
 * a fitted key of a table (``nonlinear.elements.clutch.friction_torque_Nm``, an indexed array
   value ``...drive_stiffness_Nm_per_rad[1]``) under that table's header: tables deep-merge over
   the base, so the rest of the table is inherited;
@@ -42,7 +43,8 @@ def toml_value(value) -> str:
 
 
 def _comment(p) -> str:
-    return (f"  # fitted: {p.fitted:.6g} +- {p.std_error:.3g} (1 sigma), was {p.initial:.6g}"
+    tied = f" (tied: {p.name})" if "+" in p.name else ""
+    return (f"  # fitted{tied}: {p.fitted:.6g} +- {p.std_error:.3g} (1 sigma), was {p.initial:.6g}"
             + ("" if p.identifiable else "; NOT IDENTIFIABLE from the log"))
 
 
@@ -89,8 +91,9 @@ def fitted_plant_text(spec, base_reference: str, parameters: Sequence, out_folde
         lines.append(f'notes = """\n{notes.strip()}\n"""')
     tables: dict[tuple, list[str]] = {}
     arrays: dict[str, dict[int, dict[str, object]]] = {}
-    for p in parameters:
-        address = resolve(spec, p.name, p.fitted)
+    cells = [(member.strip(), p) for p in parameters for member in p.name.split("+")]
+    for member, p in cells:
+        address = resolve(spec, member, p.fitted)
         if address.container[0] == "table":
             value = address.table_in(spec.raw)[address.key]
             tables.setdefault(tuple(address.container[1:]), []).append(

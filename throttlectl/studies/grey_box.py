@@ -14,6 +14,12 @@ from the log itself (:func:`noise_level`: the median absolute second difference,
 smooth response hardly enters), so each channel counts by how precisely it was measured and ``r``
 is dimensionless.
 
+A fitted parameter may be a **tied group**, names joined by ``+``
+(``clutch.stiffness_Nm_per_rad+nonlinear.elements.clutch.drive_stiffness_Nm_per_rad[1]``): one
+value written to every member (their initial values must agree). That keeps the nonlinear
+clutch damper's main drive stage and the linear element (the nonlinear plant's local model, which
+designs are made on) the same stiffness.
+
 The solver works on ``theta_i = p_i / s_i`` with ``s_i`` the initial value (the bound span when
 that is 0), so that every parameter moves on a scale of 1. At the solution, with the Jacobian
 ``J = dr/dtheta``, ``m`` residuals and ``n`` parameters,
@@ -40,7 +46,7 @@ import scipy.optimize
 from throttlectl.errors import PlantFileError
 
 __all__ = ["FitParameter", "FitResult", "MAX_CORRELATION", "MAX_RELATIVE_STD",
-           "MIN_SINGULAR_RATIO", "fit_parameters", "noise_level"]
+           "MIN_SINGULAR_RATIO", "fit_parameters", "members", "noise_level", "parse_bounds"]
 
 MIN_SINGULAR_RATIO = 1e-3
 MAX_RELATIVE_STD = 0.25
@@ -119,6 +125,7 @@ class FitResult:
     message: str = ""
     linear: bool = False
     signals: tuple = field(default=())
+    window_s: tuple | None = None
 
     def to_dict(self) -> dict:
         return {"parameters": [p.to_dict() for p in self.parameters],
@@ -127,8 +134,29 @@ class FitResult:
                 "residual_rms": self.residual_rms,
                 "residual_rms_initial": self.residual_rms_initial,
                 "noise": self.noise, "fitted_signals": list(self.signals),
-                "linear": self.linear, "warnings": list(self.warnings), "nfev": self.nfev,
+                "linear": self.linear,
+                "window_s": list(self.window_s) if self.window_s else None, "warnings": list(self.warnings), "nfev": self.nfev,
                 "elapsed_s": self.elapsed_s, "solver": self.message}
+
+
+def members(name: str) -> list[str]:
+    """The names of a tied group ``a+b`` (one name: itself)."""
+    return [m.strip() for m in name.split("+")]
+
+
+def parse_bounds(spec, text: str):
+    """``--bounds NAME=LO:HI`` (:func:`throttlectl.plant.variation.parse_range`; a tied group's
+    bounds are read on its first member and checked on every member) -> ParameterRange."""
+    import dataclasses
+
+    from throttlectl.plant.variation import parse_range, with_parameters
+
+    name, sep, rest = str(text).partition("=")
+    group = members(name)
+    first = parse_range(spec, f"{group[0]}={rest}" if sep else str(text))
+    for bound in (first.low, first.high):
+        with_parameters(spec, {m: bound for m in group})
+    return dataclasses.replace(first, name="+".join(group))
 
 
 def _bounds(spec, names, ranges) -> list[tuple[float, float]]:
@@ -139,14 +167,15 @@ def _bounds(spec, names, ranges) -> list[tuple[float, float]]:
         if name in ranges:
             out.append((ranges[name].low, ranges[name].high))
             continue
-        initial = float(parameter_value(spec, name))
+        group = members(name)
+        initial = float(parameter_value(spec, group[0]))
         if initial == 0:
             raise PlantFileError(spec.path, name, "starts at 0: give its bounds "
                                  f"(--bounds {name}=LOW:HIGH)")
         lo, hi = sorted(f * initial for f in DEFAULT_BOUND_FACTORS)
         for bound in (lo, hi):  # a default bound the file rejects: fall back to the initial
             try:
-                with_parameters(spec, {name: bound})
+                with_parameters(spec, {m: bound for m in group})
             except PlantFileError as exc:
                 raise PlantFileError(spec.path, name, f"the default bound {bound:g} "
                                      f"({DEFAULT_BOUND_FACTORS} x {initial:g}) is rejected "
@@ -156,7 +185,7 @@ def _bounds(spec, names, ranges) -> list[tuple[float, float]]:
 
 
 def fit_parameters(spec, manoeuvre, log, names, ranges=None, linear: bool = False,
-                   max_nfev: int = 60) -> FitResult:
+                   max_nfev: int = 60, window_s: tuple | None = None) -> FitResult:
     """Fit the named parameters of ``spec`` to ``log`` (module docstring).
 
     Parameters
@@ -173,7 +202,10 @@ def fit_parameters(spec, manoeuvre, log, names, ranges=None, linear: bool = Fals
     linear : bool
         Fit the linear plant even if the file has a ``[nonlinear]`` table.
     max_nfev : int
-        Most replays the solver may make.
+        Most evaluations the solver may make (its Jacobian's not counted: ``n`` more each).
+    window_s : (start, stop), optional
+        Fit only the log's samples with ``start <= t < stop`` [s] (the replay still runs from
+        the log's start): e.g. the tip-in only, where a linear plant is a fair local model.
     """
     from throttlectl.plant.variation import parameter_value, resolve, with_parameters
     from throttlectl.studies.log_check import COMPARED, on_log_base, replay_log
@@ -184,26 +216,41 @@ def fit_parameters(spec, manoeuvre, log, names, ranges=None, linear: bool = Fals
         raise PlantFileError(spec.path, "--params", "name at least one parameter to fit")
     if len(set(names)) != len(names):
         raise PlantFileError(spec.path, "--params", f"a parameter is named twice: {names}")
-    for name in names:
-        resolve(spec, name, 1.0)
+    groups = {name: members(name) for name in names}
+    for name, group in groups.items():
+        for member in group:
+            resolve(spec, member, 1.0)
+        values = {m: float(parameter_value(spec, m)) for m in group}
+        if len(set(values.values())) > 1:
+            raise PlantFileError(spec.path, name, "a tied group's members must start at the "
+                                 f"same value, found {values}")
     ranges = dict(ranges or {})
     for name in ranges:
         if name not in names:
             raise PlantFileError(spec.path, name, f"has --bounds but is not in --params {names}")
-    initial = np.array([float(parameter_value(spec, n)) for n in names])
+    initial = np.array([float(parameter_value(spec, groups[n][0])) for n in names])
     bounds = _bounds(spec, names, ranges)
     scale = np.array([abs(p) if p != 0 else hi - lo for p, (lo, hi) in zip(initial, bounds)])
     signals = tuple(n for n in COMPARED if n in log.channels)
     noise = {n: noise_level(log.channels[n]) for n in signals}
-    measured = np.concatenate([log.channels[n] / noise[n] for n in signals])
+    keep = np.ones(log.t_s.size, dtype=bool)
+    if window_s is not None:
+        keep = (log.t_s >= window_s[0]) & (log.t_s < window_s[1])
+        if keep.sum() < 10 * len(names):
+            raise PlantFileError(spec.path, "--window", f"{window_s[0]:g}:{window_s[1]:g} s "
+                                 f"holds {int(keep.sum())} of the log's samples (0 .. "
+                                 f"{log.duration_s:g} s); too few to fit {len(names)} "
+                                 "parameter(s)")
+    measured = np.concatenate([log.channels[n][keep] / noise[n] for n in signals])
 
     def plant_at(theta):
-        return with_parameters(spec, dict(zip(names, (float(v) for v in theta * scale))))
+        return with_parameters(spec, {m: float(v) for n, v in zip(names, theta * scale)
+                                      for m in groups[n]})
 
     def residual(theta):
         result = replay_log(plant_at(theta), manoeuvre, log, linear=linear, score=False).result
         model = on_log_base(result, log, signals)
-        return measured - np.concatenate([model[n] / noise[n] for n in signals])
+        return measured - np.concatenate([model[n][keep] / noise[n] for n in signals])
 
     theta0 = initial / scale
     lo = np.array([b[0] for b in bounds]) / scale
@@ -232,7 +279,8 @@ def fit_parameters(spec, manoeuvre, log, names, ranges=None, linear: bool = Fals
     return FitResult(params, corr, singular, float(np.sqrt(np.mean(sol.fun ** 2))),
                      float(np.sqrt(np.mean(r0 ** 2))), noise, warnings, plant_at(sol.x),
                      int(sol.nfev + n * max(sol.njev or 0, 0) + 1),
-                     time.perf_counter() - started, str(sol.message), linear, signals)
+                     time.perf_counter() - started, str(sol.message), linear, signals,
+                     tuple(window_s) if window_s else None)
 
 
 def _identifiability(names, jac, singular, corr, fitted, std, theta, lo, hi):
