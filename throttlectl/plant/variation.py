@@ -238,7 +238,8 @@ def _numeric(spec, address: Address) -> Address:
     value = address.table_in(spec.raw)[address.key]
     if isinstance(value, list) and value and all(_is_number(v) for v in value):
         raise PlantFileError(spec.path, address.name, f"is an array in the file "
-                             f"({address.field} = {value!r}); name one value by its index, "
+                             f"({address.field} = {value!r}), not a number that can be varied "
+                             f"as a whole; name one value by its index, "
                              f"{address.name}[0] .. {address.name}[{len(value) - 1}]")
     if not _is_number(value):
         raise PlantFileError(spec.path, address.name, f"is {value!r} in the file "
