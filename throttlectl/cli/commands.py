@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
+import time
 
 from throttlectl.errors import PlantFileError
 
@@ -339,20 +341,52 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--executor", default="local", help="sweep executor: serial, local, dask[:ADDR]")
     p.add_argument("--notebooks", action="store_true",
                    help="also execute the notebooks and render them to HTML beside the report")
+    p.add_argument("--max-response-time", type=float, default=None, metavar="SECONDS",
+                   help="response-time limit of the recommendation [s]: slower strategies are "
+                        "not recommended (default: no limit)")
+    p.add_argument("--robustness-samples", type=int, default=16, metavar="N",
+                   help="varied plants of the report's robustness section (default 16; 0: none)")
 
 
 def run_report(args):
-    """Write the HTML strategy report (the main job)."""
-    from throttlectl.reporting.report import build_report
+    """Write the HTML strategy report (the main job).
+
+    Progress: on a terminal a bar counting the stages; otherwise one line per stage on stderr
+    (``report: [3/10] loop margins (previous stage 4.2 s)``), so that a log shows where the time
+    goes."""
+    from throttlectl.reporting.report import build_report, stage_names
+    from throttlectl.plant.spec import load_plant_spec
+    from throttlectl.reporting.report import nonlinear_variant
 
     strategies = ([c.strip() for c in args.controllers.split(",") if c.strip()]
                   if args.controllers else None)
-    steps = 6 if not args.notebooks else 7
-    with progress_bar(steps, "report") as bar:
+    spec = load_plant_spec(args.plant)
+    stages = stage_names(bool(spec.gearbox_ratios), nonlinear_variant(spec)[0] is not None,
+                         args.notebooks)
+    command = ["throttlectl", *getattr(args, "argv", sys.argv[1:])]
+    if sys.stderr.isatty():
+        with progress_bar(len(stages), "report") as bar:
+            bar.unit = "stage"
+
+            def progress(label):
+                bar.set_postfix_str(label)
+                bar.update(1)
+
+            out = build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
+                               args.executor, progress, args.max_response_time,
+                               args.robustness_samples, command)
+    else:
+        clock = {"t": time.perf_counter(), "n": 0}
+
         def progress(label):
-            bar.set_postfix_str(label)
-            bar.update(1)
+            now = time.perf_counter()
+            clock["n"] += 1
+            previous = (f" (previous stage {now - clock['t']:.1f} s)" if clock["n"] > 1 else "")
+            print(f"report: [{clock['n']}/{len(stages)}] {label}{previous}", file=sys.stderr,
+                  flush=True)
+            clock["t"] = now
 
         out = build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
-                           args.executor, progress)
+                           args.executor, progress, args.max_response_time,
+                           args.robustness_samples, command)
     return f"report written: {out}/index.html"

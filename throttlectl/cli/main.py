@@ -87,6 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _terminate_like_interrupt()
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # the provenance of a report
     from throttlectl.io.atomic import check_output_target, replace_existing_outputs
 
     try:

@@ -121,27 +121,32 @@ def plot_tradeoff(points: dict, path: str | Path, comfort_key: str,
     fronts : dict of str -> list of (response_time_s, comfort), optional
         Pareto fronts drawn as lines.
     """
+    from throttlectl.reporting.labels import label
+    from throttlectl.reporting.report_figures import series_styles
+
     plt = _pyplot()
     path = Path(path)
+    styles = series_styles(len(points))
     with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(6.5, 4.5))
-        for name, pts in points.items():
+        fig, ax = plt.subplots(figsize=(9.5, 5.0))
+        for (name, pts), st in zip(points.items(), styles):
+            pts = [(x, y) for x, y in pts if x is not None and y is not None]
             xs, ys = zip(*pts) if pts else ((), ())
-            marker = "o" if len(pts) == 1 else "."
-            line = ax.plot(xs, ys, marker, label=name, alpha=0.8)
+            # colour and marker both distinct (series_styles): 15 strategies stay apart
+            line = ax.plot(xs, ys, linestyle="none", marker=st["marker"], color=st["color"],
+                           markersize=7 if len(pts) == 1 else 4, label=name, alpha=0.85)
             if fronts and name in fronts and fronts[name]:
                 fx, fy = zip(*sorted(fronts[name]))
-                ax.plot(fx, fy, "-", color=line[0].get_color(), lw=1.2)
-        ys = [y for pts in points.values() for _, y in pts if y == y]
+                ax.plot(fx, fy, linestyle=st["linestyle"], color=line[0].get_color(), lw=1.2)
+        ys = [y for pts in points.values() for _, y in pts if y is not None and y == y]
         if ys and max(ys) > 100 * max(min(y for y in ys if y > 0) if any(y > 0 for y in ys)
                                       else max(ys), 1e-12):
             # Designs span decades of comfort: a log scale (linear near zero) shows them all.
             ax.set_yscale("symlog", linthresh=1e-3)
-        ax.set_xlabel("response time to 90 % of the demanded acceleration change [s]")
-        unit = "m/s^1.75" if comfort_key.endswith("mps175") else "m/s²"
-        ax.set_ylabel(f"{comfort_key} [{unit}]")
+        ax.set_xlabel(label("response_time_s"))
+        ax.set_ylabel(label(comfort_key))
         ax.set_title("Comfort versus responsiveness (lower left is better)")
-        ax.legend(loc="best")
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
         fig.tight_layout()
         fig.savefig(path)
         plt.close(fig)
@@ -188,9 +193,13 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
     any_sick = any(b.any() for b in sick.values())
     any_odd = any(m.any() for m in odd.values())
     with plt.rc_context(STYLE):
-        fig, axes = plt.subplots(1, len(controllers), figsize=(3.2 * len(controllers) + 1, 3.6),
+        ncol = min(3, len(controllers))  # wrap: cells wide enough for their numbers
+        nrow = -(-len(controllers) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol + 1.2, 3.4 * nrow + 0.6),
                                  squeeze=False)
-        for ax, c in zip(axes[0], controllers):
+        for ax in axes.ravel()[len(controllers):]:
+            ax.set_visible(False)
+        for ax, c in zip(axes.ravel(), controllers):
             # unhealthy and undefined cells: grey, off the colour scale
             cmap = plt.get_cmap("viridis").with_extremes(bad="0.88")
             im = ax.imshow(np.where(sick[c], np.nan, grids[c]), origin="lower", aspect="auto",
@@ -212,14 +221,15 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
                     if odd[c][i, j]:
                         text += " ≠"
                     dark = np.isfinite(v) and not sick[c][i, j] and v < (vmin + vmax) / 2
-                    ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                    ax.text(j, i, text, ha="center", va="center", fontsize=10,
                             color="w" if dark else "k",
                             fontweight="bold" if sick[c][i, j] else "normal",
                             bbox=dict(boxstyle="round,pad=0.15", fc="0.88", ec="none")
                             if sick[c][i, j] else None)
-        unit = "s" if score.endswith("_s") else "m/s²"
-        fig.colorbar(im, ax=axes[0].tolist(), label=f"{score} [{unit}]")
-        fig.suptitle(f"{score} over gear and engine speed")
+        from throttlectl.reporting.labels import label
+
+        fig.colorbar(im, ax=axes.ravel().tolist(), label=label(score))
+        fig.suptitle(f"{label(score)} over gear and engine speed")
         legend = []
         if any_sick:
             legend.append("grey, hatched, 'x': unhealthy run (limit cycle, demand not delivered, "
@@ -227,7 +237,7 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
         if any_odd:
             legend.append("'≠': designed on another torque path than the one simulated")
         if legend:
-            fig.text(0.01, -0.02, "\n".join(legend), fontsize=7, va="top", ha="left")
+            fig.text(0.01, -0.02, "\n".join(legend), fontsize=9, va="top", ha="left")
         fig.savefig(path, bbox_inches="tight")
         plt.close(fig)
     return path

@@ -23,18 +23,23 @@ def acceleration_bode_figure(responses: dict, title: str = ""):
     """
     from matplotlib.figure import Figure  # no pyplot: no global state, Agg canvas on save
 
+    from throttlectl.reporting.report_figures import series_styles
+
     fig = Figure(figsize=(12.0, 7.0), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)
     for col, (key, label) in enumerate((("vehicle", "vehicle acceleration"),
                                         ("seat", "seat acceleration"))):
         ax_mag, ax_ph = axes[0, col], axes[1, col]
+        styles = series_styles(len(responses[key]))
         for k, r in enumerate(responses[key]):
-            style = "-" if k else "k--"
+            # colour and line style both distinct; the engine torque's own response black dashed
+            kw = (dict(color="k", linestyle="--") if k == 0 else
+                  dict(color=styles[k - 1]["color"], linestyle=styles[k - 1]["linestyle"]))
             db = 20.0 * np.log10(np.maximum(r.magnitude, 1e-12))
-            ax_mag.semilogx(r.frequency_hz, db, style, lw=1.2, label=r.label)
-            ax_ph.semilogx(r.frequency_hz, r.phase_deg, style, lw=1.2)
+            ax_mag.semilogx(r.frequency_hz, db, lw=1.3, label=r.label, **kw)
+            ax_ph.semilogx(r.frequency_hz, r.phase_deg, lw=1.3, **kw)
         ax_mag.set_title(f"-> {label}")
-        ax_mag.set_ylabel("magnitude [dB re 1 (m/s^2)/(N m)]")
+        ax_mag.set_ylabel("magnitude [dB re 1 (m/s²)/(N m)]")
         ax_ph.set_ylabel("phase [deg]")
         ax_ph.set_xlabel("frequency [Hz]")
         for ax in (ax_mag, ax_ph):

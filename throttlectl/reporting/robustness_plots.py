@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from throttlectl.reporting.plots import STYLE
+from throttlectl.reporting.report_figures import series_styles
 
 
 def most_sensitive_parameter(results) -> str | None:
@@ -35,7 +36,8 @@ def plot_robustness(study, path: str | Path) -> Path:
     comfort = study.metadata.get("comfort", "")
     controllers = [r["controller"] for r in study.results]
     parameter = most_sensitive_parameter(study.results)
-    unit = "m/s^1.75" if comfort.endswith("mps175") else "m/s²"
+    from throttlectl.reporting.labels import label
+
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(11.0, 4.5), layout="constrained")
         ax_box, ax_sc = fig.subplots(1, 2)
@@ -48,7 +50,8 @@ def plot_robustness(study, path: str | Path) -> Path:
             data.append(y[ok])
             x = k + 1 + rng.uniform(-0.15, 0.15, y.size)
             healthy = np.array([r["healthy"] for r in runs], dtype=bool)
-            ax_box.plot(x[ok & healthy], y[ok & healthy], ".", color=f"C{k}", alpha=0.6)
+            ax_box.plot(x[ok & healthy], y[ok & healthy], ".",
+                        color=series_styles(len(controllers))[k]["color"], alpha=0.6)
             bad = ok & ~healthy
             if bad.any():
                 ax_box.plot(x[bad], y[bad], "x", color="black",
@@ -56,20 +59,22 @@ def plot_robustness(study, path: str | Path) -> Path:
                 labelled = True
             if parameter is not None:
                 px = np.array([r["parameters"][parameter] for r in runs], dtype=float)
-                ax_sc.plot(px[ok], y[ok], ".", color=f"C{k}", label=c, alpha=0.7)
+                st = series_styles(len(controllers))[k]  # colour and marker both distinct
+                ax_sc.plot(px[ok], y[ok], linestyle="none", marker=st["marker"],
+                           color=st["color"], label=c, alpha=0.7, markersize=4)
         ax_box.boxplot([d if d.size else [np.nan] for d in data], showfliers=False)
         ax_box.set_xticks(range(1, len(controllers) + 1), controllers, rotation=20)
-        ax_box.set_ylabel(f"{comfort} [{unit}]")
-        ax_box.set_title(f"{comfort} over {study.metadata.get('samples', '?')} varied plants")
+        ax_box.set_ylabel(label(comfort))
+        ax_box.set_title(f"over {study.metadata.get('samples', '?')} varied plants")
         if ax_box.get_legend_handles_labels()[0]:
             ax_box.legend(loc="best")
         if parameter is not None:
-            ax_sc.set_xlabel(parameter)
+            ax_sc.set_xlabel(label(parameter))
             ax_sc.set_title(f"against the most influential parameter ({parameter})")
             ax_sc.legend(loc="best")
         else:
             ax_sc.set_title("no parameter moves the score")
-        ax_sc.set_ylabel(f"{comfort} [{unit}]")
+        ax_sc.set_ylabel(label(comfort))
         fig.savefig(path)
     return path
 

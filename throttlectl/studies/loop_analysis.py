@@ -17,8 +17,14 @@ FIELDS = ("gain_margin_db", "phase_crossover_hz", "phase_margin_deg", "gain_cros
 
 
 def loop_analysis(plant, controllers, gear: int | None = None,
-                  engine_speed_rpm: float | None = None) -> tuple[dict, object, list]:
+                  engine_speed_rpm: float | None = None,
+                  designed: dict | None = None) -> tuple[dict, object, list]:
     """Margins of every controller (file or bundled name) designed on ``plant``.
+
+    ``designed`` (optional): ``{controller: strategy}`` already designed on this same plant
+    point (the linear plant at ``gear`` and ``engine_speed_rpm``, as
+    :func:`~throttlectl.studies.pipeline.design_strategy` designs them), reused instead of
+    designing them again (the report analyses the strategies its comparison built).
 
     Returns
     -------
@@ -37,7 +43,9 @@ def loop_analysis(plant, controllers, gear: int | None = None,
     from throttlectl.studies.pipeline import design_record, design_strategy, plant_point
 
     point = plant_point(plant, gear, engine_speed_rpm, linear=True)
-    strategies = [(c, design_strategy(c, point)) for c in controllers]  # fail before analysing
+    designed = designed or {}
+    strategies = [(c, designed[c] if c in designed else design_strategy(c, point))
+                  for c in controllers]  # fail before analysing
     rows = []
     for name, strategy in strategies:
         m = strategy_margins(strategy, point.design)

@@ -1,0 +1,120 @@
+"""The report's own figures: mode shapes, time histories as small multiples, filter Bode groups.
+
+Every series has a distinct colour AND line style (:func:`series_styles`), and no panel holds
+more than :data:`MAX_SERIES` series, so that a figure stays readable printed in grey and for a
+reader who does not tell colours apart. Axis labels come from :mod:`throttlectl.reporting.labels`.
+matplotlib's object API only (:class:`matplotlib.figure.Figure`; no pyplot, no ``matplotlib.use``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from throttlectl.reporting.labels import label
+from throttlectl.reporting.plots import STYLE
+
+MAX_SERIES = 6
+"""Most series in one panel."""
+COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
+"""Okabe-Ito colours (distinguishable with the common colour-vision deficiencies)."""
+LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def series_styles(n: int) -> list[dict]:
+    """``n`` matplotlib style dicts, colour and line style both distinct within each group of
+    :data:`MAX_SERIES` (the i-th series: colour i, line style i, marker i)."""
+    return [{"color": COLOURS[i % len(COLOURS)], "linestyle": LINESTYLES[i % len(LINESTYLES)],
+             "marker": MARKERS[i % len(MARKERS)]} for i in range(n)]
+
+
+def groups(names: Sequence[str], reference: str | None = "none",
+           size: int = MAX_SERIES) -> list[list[str]]:
+    """Split ``names`` into groups of at most ``size``, the ``reference`` (if present) first in
+    every group so that each panel can be read against it."""
+    names = list(names)
+    ref = [reference] if reference in names else []
+    rest = [n for n in names if n not in ref]
+    per = size - len(ref)
+    if not rest:
+        return [ref]
+    return [ref + rest[i:i + per] for i in range(0, len(rest), per)]
+
+
+def _figure(figsize):
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    ctx = matplotlib.rc_context(STYLE)
+    ctx.__enter__()
+    return Figure(figsize=figsize, layout="constrained"), ctx
+
+
+def plot_time_histories(results: Sequence, names: Sequence[str], path: str | Path,
+                        title: str = "") -> Path:
+    """Small multiples: one row per group of strategies (:func:`groups`), columns engine torque
+    and seat acceleration, at most :data:`MAX_SERIES` series per panel."""
+    path = Path(path)
+    by_name = dict(zip(names, results))
+    rows = groups(names)
+    fig, ctx = _figure((11.0, 2.6 * len(rows) + 0.6))
+    try:
+        axes = np.atleast_2d(fig.subplots(len(rows), 2, sharex=True, squeeze=False))
+        for r, group in enumerate(rows):
+            for name, style in zip(group, series_styles(len(group))):
+                res = by_name[name]
+                s, t = res.signals, res.t_s
+                kw = dict(color=style["color"], linestyle=style["linestyle"], lw=1.3)
+                if name == "none":
+                    kw.update(color="0.35", linestyle="--", lw=1.1)
+                axes[r, 0].plot(t, s["engine_torque_Nm"], label=name, **kw)
+                if "seat_accel_mps2" in s:
+                    axes[r, 1].plot(t, s["seat_accel_mps2"], label=name, **kw)
+            axes[r, 0].set_ylabel(label("engine_torque_Nm"))
+            axes[r, 1].set_ylabel(label("seat_accel_mps2"))
+            axes[r, 1].legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
+        for ax in axes[-1]:
+            ax.set_xlabel(label("time_s"))
+        if title:
+            fig.suptitle(title)
+        fig.savefig(path)
+    finally:
+        ctx.__exit__(None, None, None)
+    return path
+
+
+def plot_mode_shapes(analysis, path: str | Path, max_modes: int = 4) -> Path:
+    """Mode shapes of the oscillatory modes (lowest first, at most ``max_modes``): the modulus of
+    each node's angle amplitude (largest 1) with the sign of its phase relative to the largest
+    (in phase +, in opposition -), node by node along the driveline. The design (shuffle) mode
+    is drawn bold and marked in the legend."""
+    path = Path(path)
+    design = analysis.shuffle_mode
+    modes = [m for m in analysis.modes if m.oscillatory and not m.rigid_body and m.shape]
+    modes = sorted(modes, key=lambda m: m.damped_frequency_hz)[:max_modes]
+    fig, ctx = _figure((9.0, 4.0))
+    try:
+        ax = fig.subplots()
+        nodes = list(modes[0].shape) if modes else []
+        x = np.arange(len(nodes))
+        for m, style in zip(modes, series_styles(len(modes))):
+            ref = max(m.shape.values(), key=abs)
+            y = [abs(v) * (1.0 if math.cos(np.angle(v) - np.angle(ref)) >= 0 else -1.0)
+                 for v in (m.shape[n] for n in nodes)]
+            mark = " (design mode)" if m is design else ""
+            ax.plot(x, y, color=style["color"], linestyle=style["linestyle"],
+                    marker=style["marker"], lw=2.6 if m is design else 1.2,
+                    label=f"{m.damped_frequency_hz:.2f} Hz, ζ = {m.damping_ratio:.3f}{mark}")
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_xticks(x, [n.replace("_", " ") for n in nodes], rotation=25, ha="right")
+        ax.set_ylabel("angle amplitude (largest = 1) [-]")
+        ax.set_title("Mode shapes: node angles along the driveline (sign: phase vs the largest)")
+        ax.legend(loc="best", fontsize=8)
+        fig.savefig(path)
+    finally:
+        ctx.__exit__(None, None, None)
+    return path
