@@ -150,23 +150,39 @@ def test_sweep_rows_csv_and_heat_maps_mark_unhealthy_cases(tmp_path, monkeypatch
 
 def test_the_report_headline_never_names_an_unhealthy_run(tmp_path, leaky_comparison):
     from throttlectl.plant.spec import load_plant_spec
-    from throttlectl.reporting import report
+    from throttlectl.reporting import report_sections
+    from throttlectl.reporting.page import render_page
+    from throttlectl.reporting.recommendation import recommend
+    from throttlectl.studies.compare import compare
+    from throttlectl.studies.families import DEFAULT_COMFORT
 
+    c = leaky_comparison
+    leaky = dict(zip(c.names, c.results))["zv_leaky"]
+    # the leak scores best on the comfort score, yet is never recommended nor best of a criterion
+    assert leaky.scores[DEFAULT_COMFORT] < min(r.scores[DEFAULT_COMFORT]
+                                               for n, r in zip(c.names, c.results)
+                                               if n != "zv_leaky")
+    summary = recommend(c.names, c.results, DEFAULT_COMFORT)
+    assert summary["recommended"] == "notch_auto"
+    assert all(row["winner"] != "zv_leaky" for row in summary["criteria"])
+    assert [n for n, _ in summary["excluded"]] == ["zv_leaky"]
+    assert "unhealthy run" in summary["excluded"][0][1]
+    # a response-time limit below every run's: nothing is recommended, and the page says so
+    strict = recommend(c.names, c.results, DEFAULT_COMFORT, max_response_time_s=1e-3)
+    assert strict["recommended"] is None and "nothing is recommended" in strict["text"]
     spec = load_plant_spec(PLANT)
-    page = report._page(spec, [], [], leaky_comparison, False)
-    head = page[page.index("<h1>"):page.index("<section>")]
-    assert "healthy runs: notch_auto" in head
-    assert "marked ✗ in the tables: zv_leaky" in head
     slow = tmp_path / "slow.toml"
     slow.write_text(SLOW)
-    sections = []
     figs = tmp_path / "figs"
     figs.mkdir()
-    report._comparison_section(spec, ["none", "zv_auto", str(slow)], figs, sections)
-    html = sections[0].html()
-    table = html[html.index("<tbody>"):html.index("</tbody>")]
-    last = table.split("<tr>")[-1]
-    assert "slow.toml" in last and ranking.UNHEALTHY_MARK in last  # ranked last, marked
+    comparison = compare(spec, ["none", "zv_auto", str(slow)], "ex31_1", linear=True)
+    point = report_sections.plant_section(spec, figs, None)[1]
+    sec = report_sections.strategies_section(spec, comparison, point, figs, DEFAULT_COMFORT)
+    html = render_page(spec.name, "", [sec])
+    ranked = html[html.index("Ranked comparison</h3>"):]
+    table = ranked[ranked.index("<tbody>"):ranked.index("</tbody>")]
+    last = table.split("<tr")[-1]
+    assert "slow.toml" in last and ranking.UNHEALTHY_MARK in last and "unhealthy" in last
     assert f"{ranking.UNHEALTHY_MARK} {slow}: " in html  # why, below
 
 

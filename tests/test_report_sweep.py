@@ -75,13 +75,28 @@ def test_report_is_self_contained(tmp_path):
     from throttlectl.reporting.report import build_report
 
     out = build_report("genta_ex31_1_si", tmp_path / "rep", strategies=["none", "notch_auto", "zv_auto"],
-                       sweep_rpm=[1500.0], executor="serial")
+                       sweep_rpm=[1500.0], executor="serial", robustness_samples=4,
+                       command=["throttlectl", "report", "--test"])
     page = (out / "index.html").read_text()
-    assert page.count("data:image/png;base64,") >= 8
-    assert not re.search(r'src="(?!data:)', page)  # nothing fetched from elsewhere
+    assert page.count("data:image/png;base64,") >= 10
+    assert not re.search(r'(src|href)="(?!data:|#)', page)  # nothing fetched from elsewhere
+    assert "<script" not in page
+    ids = set(re.findall(r' id="([^"]+)"', page))
+    anchors = re.findall(r'href="#([^"]+)"', page)
+    assert len(anchors) >= 12 and set(anchors) <= ids  # every TOC entry resolves
+    for section in ("summary", "plant", "strategies", "margins", "robustness", "maps",
+                    "nonlinear", "validation", "provenance"):
+        assert f'<section id="{section}">' in page
     for text in ("Ranked comparison", "First (shuffle) mode in every gear", "Pareto",
-                 "Every gear and speed", "SHA-256", "on the nonlinear plant"):
-        assert text in page
+                 "Calibration", "notch frequency", "impulse times", "design mode",
+                 "throttlectl report --test", "Residual vibration, tip-in (Wd r.m.s.) [m/s²]",
+                 "over 4 varied plants", "Example 31.1", "SHA-256"):
+        assert text in page, text
+    assert "residual_wd_rms_mps2" not in page  # labels, not identifiers
+    info = json.loads((out / "report.json").read_text())
+    assert info["command"] == ["throttlectl", "report", "--test"]
+    assert set(info["stage_times_s"]) >= {"plant and modes", "robustness", "page"}
+    assert info["recommendation"]["recommended"] in ("notch_auto", "zv_auto")
     assert sorted(p.name for p in out.iterdir() if p.name != ".throttlectl-output") == ["index.html", "report.json"]
 
 
@@ -91,7 +106,7 @@ def test_interrupted_report_leaves_nothing(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(report, "_sweep_section", boom)
+    monkeypatch.setattr(report.rs, "maps_section", boom)
     with pytest.raises(KeyboardInterrupt):
         report.build_report("genta_ex31_1", tmp_path / "rep", strategies=["none"],
                             sweep_rpm=[1500.0], executor="serial")
@@ -109,6 +124,9 @@ def test_wheel_ships_the_bundled_files(tmp_path):
     assert "throttlectl/_bundled/plants/genta_ex31_1.toml" in names
     assert "throttlectl/_bundled/controllers/notch_auto.toml" in names
     assert "throttlectl/_bundled/plants/README.md" in names
+    # the report's templates are package data: a wheel install renders the report
+    assert "throttlectl/reporting/templates/report.html.j2" in names
+    assert "throttlectl/reporting/templates/report.css" in names
 
 
 def test_report_with_an_unknown_controller_fails_cleanly(tmp_path, capsys):

@@ -40,6 +40,8 @@ def calibration(strategy) -> list[tuple[str, object, str]]:
             rows.append(("residual at the design mode, sampled", residual, "%"))
         return rows
     proto = getattr(strategy, "prototype", None)
+    if proto is not None and hasattr(strategy, "sos") and not strategy.sos:
+        return [("pass-through (no filter)", "", "")]
     if proto is not None and hasattr(strategy, "sos"):
         zeros, poles = _pair(proto.zeros()), _pair(proto.poles())
         if zeros and poles and "notch" in strategy.name:

@@ -21,6 +21,8 @@ TEMPLATE = "report.html.j2"
 def cell(c) -> dict:
     """A table cell: ``{"text", "num"}`` (numbers to 4 significant digits, right-aligned;
     None and nan as ``n/a``)."""
+    if isinstance(c, dict):  # already a cell (e.g. score_cell)
+        return c
     if c is None or (isinstance(c, float) and math.isnan(c)):
         return {"text": "n/a", "num": False}
     if isinstance(c, bool):
@@ -30,6 +32,14 @@ def cell(c) -> dict:
     if isinstance(c, int):
         return {"text": str(c), "num": True}
     return {"text": str(c), "num": False}
+
+
+def score_cell(key: str, value) -> dict:
+    """A score as the tables print it (:func:`~throttlectl.evaluation.scores.format_score`:
+    ``n/a``, ``< 0.001`` for a p2p below resolution), right-aligned."""
+    from throttlectl.evaluation.scores import format_score
+
+    return {"text": format_score(key, value), "num": True}
 
 
 def _png_size(data: bytes) -> tuple[int, int]:

@@ -197,6 +197,7 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
         nrow = -(-len(controllers) // ncol)
         fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol + 1.2, 3.4 * nrow + 0.6),
                                  squeeze=False)
+        fig.set_layout_engine("constrained")  # row titles clear of the row above's labels
         for ax in axes.ravel()[len(controllers):]:
             ax.set_visible(False)
         for ax, c in zip(axes.ravel(), controllers):

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from throttlectl.reporting.labels import label, unit_of
+from throttlectl.reporting.labels import label, name_of, unit_of
 
 
 def _value(res, key) -> float:
@@ -65,10 +65,10 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
     criteria = [
         {"criterion": "Comfort", "winner": comfort_best[0] if comfort_best else None,
          "value": _fmt(comfort_best, comfort),
-         "rule": f"lowest {label(comfort)}"},
+         "rule": f"lowest {name_of(comfort).lower()}"},
         {"criterion": "Response", "winner": response_best[0] if response_best else None,
          "value": _fmt(response_best, "response_time_s"),
-         "rule": f"shortest {label('response_time_s')} among those more comfortable than none"},
+         "rule": "shortest response time among the strategies more comfortable than none"},
     ]
     robust_best = None
     if robustness is not None:
@@ -83,7 +83,8 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
             "value": (f"p95 {robust_best['scores'][comfort]['p95']:.3g} {unit_of(comfort)}, "
                       f"{100 * (robust_best['unhealthy_fraction'] or 0):.0f} % unhealthy"
                       if robust_best else "n/a"),
-            "rule": (f"fewest unhealthy runs, then lowest 95th percentile of {label(comfort)} over "
+            "rule": (f"fewest unhealthy runs, then lowest 95th percentile of "
+                     f"{name_of(comfort).lower()} over "
                      f"{robustness.metadata.get('samples')} varied plants")})
     recommended = comfort_best[0] if comfort_best else None
     if recommended is None:
@@ -93,7 +94,7 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
         text = (f"Recommended: {recommended}, the most comfortable healthy strategy"
                 + (f" within the response-time limit of {max_response_time_s:g} s"
                    if max_response_time_s is not None else "")
-                + f" ({label(comfort)} {_fmt(comfort_best, comfort)}, response time "
+                + f" ({name_of(comfort).lower()} {_fmt(comfort_best, comfort)}, response time "
                   f"{_fmt(comfort_best, 'response_time_s')}).")
         if robust_best is not None and robust_best["controller"] != recommended:
             text += (f" On the varied plants {robust_best['controller']} holds up better; "

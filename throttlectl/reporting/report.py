@@ -108,6 +108,12 @@ def build_report(plant: str = "genta_ex31_1_si", out_dir: str | Path = "throttle
     started = datetime.datetime.now(datetime.timezone.utc)
     spec = load_plant_spec(plant)
     names = list(strategies) if strategies else available_strategies()
+    if strategies:  # a strategy asked for by name that cannot be built: an error before any stage
+        from throttlectl.studies.case import Case
+        from throttlectl.studies.pipeline import prepare
+
+        for n in names:
+            prepare(Case(spec, strategy=n, manoeuvre="ex31_1", linear=True, label=n))
     with atomic_directory(out_dir) as tmp:
         figs = tmp / "figures"
         figs.mkdir()
@@ -207,7 +213,8 @@ def provenance(spec, command, started, stage_times_s) -> dict:
     argv = list(command) if command is not None else ["throttlectl", *sys.argv[1:]]
     return {"date": started.isoformat(timespec="seconds"), "command": argv,
             "throttlectl_version": __version__, "git_commit": git_commit(),
-            "plant_file": str(spec.path), "versions": versions,
+            "plant_file": str(spec.path), "plant_file_sha256": spec.file_hash,
+            "versions": versions,
             "stage_times_s": dict(stage_times_s),
             "total_time_s": round(sum(stage_times_s.values()), 3)}
 
@@ -220,7 +227,8 @@ def _provenance_section(info: dict) -> Section:
         ["date (UTC)", info["date"]], ["command", shlex.join(info["command"])],
         ["throttlectl version", info["throttlectl_version"]],
         ["git commit", info["git_commit"] or "not run from a git checkout"],
-        ["plant file", info["plant_file"]]], "This report")
+        ["plant file", info["plant_file"]], ["plant file SHA-256", info["plant_file_sha256"]]],
+              "This report")
     sec.table(["package", "version"], [[k, v] for k, v in info["versions"].items()],
               "Package versions")
     sec.table(["stage", "time [s]"], [[k, v] for k, v in info["stage_times_s"].items()],

@@ -79,12 +79,33 @@ def plot_time_histories(results: Sequence, names: Sequence[str], path: str | Pat
             axes[r, 1].legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8)
         for ax in axes[-1]:
             ax.set_xlabel(label("time_s"))
+        end = settled_time_s(results)
+        if end is not None:
+            axes[0, 0].set_xlim(results[0].t_s[0], end)
         if title:
             fig.suptitle(title)
         fig.savefig(path)
     finally:
         ctx.__exit__(None, None, None)
     return path
+
+
+def settled_time_s(results, fraction: float = 0.01, margin_s: float = 0.5) -> float | None:
+    """The time after which every run's seat acceleration stays within ``fraction`` of its
+    range from its final value, plus ``margin_s`` [s] (None without seat signals): the window
+    a time history is drawn over, so that the events fill the panel."""
+    ends = []
+    for res in results:
+        a = res.signals.get("seat_accel_mps2")
+        if a is None or len(a) < 2:
+            continue
+        a = np.asarray(a, dtype=float)
+        span = float(np.nanmax(a) - np.nanmin(a)) or 1.0
+        away = np.flatnonzero(np.abs(a - a[-1]) > fraction * span)
+        ends.append(res.t_s[away[-1]] if away.size else res.t_s[0])
+    if not ends:
+        return None
+    return min(float(max(ends)) + margin_s, float(results[0].t_s[-1]))
 
 
 def plot_mode_shapes(analysis, path: str | Path, max_modes: int = 4) -> Path:

@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 from throttlectl.reporting.labels import label
-from throttlectl.reporting.page import Section
+from throttlectl.reporting.page import Section, score_cell
 from throttlectl.studies import ranking
 
 REPORT_GEARS_RPM = (1500.0, 2500.0, 3500.0)
@@ -121,7 +121,7 @@ def strategies_section(spec, comparison, point, figs: Path, comfort: str) -> Sec
         cut = (f"{100 * (1 - own / ref):.1f} %" if ref and own is not None and own == own
                and ref == ref else None)
         rows.append([i, ranking.marks(r), n, ranking.health_label(r)]
-                    + [r.scores.get(k) for k in COMPARISON_KEYS] + [cut])
+                    + [score_cell(k, r.scores.get(k)) for k in COMPARISON_KEYS] + [cut])
         classes.append("unhealthy" if not r.healthy else "best" if i == 1 else "")
     sec.table(["#", "", "strategy", "health"] + [label(k) for k in COMPARISON_KEYS]
               + ["cut vs none"], rows,
@@ -272,7 +272,8 @@ def nonlinear_section(spec, why, names, figs: Path, comfort: str) -> Section:
             "tip_in_frequency_hz", "tip_out_frequency_hz")
     ranked = comparison.ranked()
     sec.table(["#", "", "strategy", "health"] + [label(k) for k in keys],
-              [[i, ranking.marks(r), n, ranking.health_label(r)] + [r.scores.get(k) for k in keys]
+              [[i, ranking.marks(r), n, ranking.health_label(r)]
+               + [score_cell(k, r.scores.get(k)) for k in keys]
                for i, (n, r) in enumerate(ranked, 1)],
               f"Ranked by {label(comfort)}; healthy runs first",
               ["unhealthy" if not r.healthy else "" for _, r in ranked])
