@@ -65,7 +65,7 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
     criteria = [
         {"criterion": "Comfort", "winner": comfort_best[0] if comfort_best else None,
          "value": _fmt(comfort_best, comfort),
-         "rule": f"lowest {name_of(comfort).lower()}"},
+         "rule": f"lowest {_lower(name_of(comfort))}"},
         {"criterion": "Response", "winner": response_best[0] if response_best else None,
          "value": _fmt(response_best, "response_time_s"),
          "rule": "shortest response time among the strategies more comfortable than none"},
@@ -84,7 +84,7 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
                       f"{100 * (robust_best['unhealthy_fraction'] or 0):.0f} % unhealthy"
                       if robust_best else "n/a"),
             "rule": (f"fewest unhealthy runs, then lowest 95th percentile of "
-                     f"{name_of(comfort).lower()} over "
+                     f"{_lower(name_of(comfort))} over "
                      f"{robustness.metadata.get('samples')} varied plants")})
     recommended = comfort_best[0] if comfort_best else None
     if recommended is None:
@@ -94,7 +94,7 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
         text = (f"Recommended: {recommended}, the most comfortable healthy strategy"
                 + (f" within the response-time limit of {max_response_time_s:g} s"
                    if max_response_time_s is not None else "")
-                + f" ({name_of(comfort).lower()} {_fmt(comfort_best, comfort)}, response time "
+                + f" ({_lower(name_of(comfort))} {_fmt(comfort_best, comfort)}, response time "
                   f"{_fmt(comfort_best, 'response_time_s')}).")
         if robust_best is not None and robust_best["controller"] != recommended:
             text += (f" On the varied plants {robust_best['controller']} holds up better; "
@@ -103,6 +103,11 @@ def recommend(names, results, comfort: str, max_response_time_s: float | None = 
             text += " It is also the most robust over the varied plants."
     return {"criteria": criteria, "recommended": recommended, "text": text,
             "excluded": excluded}
+
+
+def _lower(text: str) -> str:
+    """First letter in lower case (``"Residual vibration (Wd ...)"`` inside a sentence)."""
+    return text[:1].lower() + text[1:]
 
 
 def _fmt(pair, key) -> str:

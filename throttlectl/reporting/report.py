@@ -156,7 +156,9 @@ def build_report(plant: str = "genta_ex31_1_si", out_dir: str | Path = "throttle
         stage.done()
         info = provenance(spec, command, started, stage.times_s)
         sections.append(_provenance_section(info))
-        page = render_page(spec.name, f"{spec.source}", sections)
+        page = render_page(spec.name, f"Generated {info['date']} by throttlectl "
+                           f"{info['throttlectl_version']} from {Path(spec.path).name} "
+                           f"(SHA-256 {spec.file_hash[:12]}...)", sections)
         (tmp / "index.html").write_text(page)
         (tmp / "report.json").write_text(json.dumps(
             {"plant": spec.name, "plant_file_sha256": spec.file_hash,

@@ -208,7 +208,8 @@ def robustness_section(spec, names, samples: int, seed: int, executor: str, figs
     meta = study.metadata
     ranges = "; ".join(f"{p['parameter']} {p['low']:g} to {p['high']:g}"
                        for p in meta["parameters"])
-    sec.text(f"Designs made on the nominal plant, tested on {meta['samples']} varied plants "
+    sec.text(f"Designs made on the nominal plant, tested on the {meta['manoeuvre']} manoeuvre "
+             f"of {meta['samples']} varied plants "
              f"(seeded Latin hypercube, seed {seed}; a small sample for the report: run "
              "'throttlectl robustness' for more). Varied: " + ranges + ".")
     for s in meta.get("skipped_parameters", []):
