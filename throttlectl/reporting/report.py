@@ -153,13 +153,15 @@ def build_report(plant: str = "genta_ex31_1_si", out_dir: str | Path = "throttle
         summary = recommend(comparison.names, comparison.results, comfort, max_response_time_s,
                             study)
         sections.insert(0, _summary_section(summary, max_response_time_s, notebooks))
-        stage.done()
-        info = provenance(spec, command, started, stage.times_s)
+        info = provenance(spec, command, started, stage.times_s)  # the stages before the page
         sections.append(_provenance_section(info))
         page = render_page(spec.name, f"Generated {info['date']} by throttlectl "
                            f"{info['throttlectl_version']} from {Path(spec.path).name} "
                            f"(SHA-256 {spec.file_hash[:12]}...)", sections)
         (tmp / "index.html").write_text(page)
+        stage.done()
+        info["stage_times_s"] = dict(stage.times_s)
+        info["total_time_s"] = round(sum(stage.times_s.values()), 3)
         (tmp / "report.json").write_text(json.dumps(
             {"plant": spec.name, "plant_file_sha256": spec.file_hash,
              "comparison": comparison.to_json(), "recommendation": summary,
