@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -193,9 +194,16 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
     any_sick = any(b.any() for b in sick.values())
     any_odd = any(m.any() for m in odd.values())
     with plt.rc_context(STYLE):
+        from matplotlib.colors import LogNorm, Normalize
+
+        # Scores spanning decades (a residual of 0.3 beside 0.0003): a log colour scale, so that
+        # one bad cell does not paint every other one the same colour.
+        log = vmin > 0 and vmax / vmin > 30
+        norm = LogNorm(vmin, vmax) if log else Normalize(vmin, vmax)
+        middle = math.sqrt(vmin * vmax) if log else (vmin + vmax) / 2
         ncol = min(3, len(controllers))  # wrap: cells wide enough for their numbers
         nrow = -(-len(controllers) // ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol + 1.2, 3.4 * nrow + 0.6),
+        fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol + 1.2, 3.0 * nrow + 0.6),
                                  squeeze=False)
         fig.set_layout_engine("constrained")  # row titles clear of the row above's labels
         for ax in axes.ravel()[len(controllers):]:
@@ -204,7 +212,7 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
             # unhealthy and undefined cells: grey, off the colour scale
             cmap = plt.get_cmap("viridis").with_extremes(bad="0.88")
             im = ax.imshow(np.where(sick[c], np.nan, grids[c]), origin="lower", aspect="auto",
-                           vmin=vmin, vmax=vmax, cmap=cmap)
+                           norm=norm, cmap=cmap)
             ax.set_xticks(range(len(rpms)), [f"{n:.0f}" for n in rpms])
             ax.set_yticks(range(len(gears)), [str(g) for g in gears])
             ax.set_xlabel("engine speed [rpm]")
@@ -221,7 +229,7 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
                         text = "x " + text
                     if odd[c][i, j]:
                         text += " ≠"
-                    dark = np.isfinite(v) and not sick[c][i, j] and v < (vmin + vmax) / 2
+                    dark = np.isfinite(v) and not sick[c][i, j] and v < middle
                     ax.text(j, i, text, ha="center", va="center", fontsize=10,
                             color="w" if dark else "k",
                             fontweight="bold" if sick[c][i, j] else "normal",
@@ -229,7 +237,12 @@ def plot_sweep_heatmaps(rows: Sequence[dict], score: str, path: str | Path) -> P
                             if sick[c][i, j] else None)
         from throttlectl.reporting.labels import label
 
-        fig.colorbar(im, ax=axes.ravel().tolist(), label=label(score))
+        bar = fig.colorbar(im, ax=axes.ravel().tolist(), label=label(score))
+        if log:  # plain numbers (mathtext is off under STYLE: no "$10^{-2}$")
+            from matplotlib.ticker import FuncFormatter, NullFormatter
+
+            bar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+            bar.ax.yaxis.set_minor_formatter(NullFormatter())
         fig.suptitle(f"{label(score)} over gear and engine speed")
         legend = []
         if any_sick:
