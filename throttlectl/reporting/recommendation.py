@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 
-from throttlectl.reporting.labels import label, name_of, unit_of
+from throttlectl.reporting.labels import name_of, unit_of
 
 
 def _value(res, key) -> float:

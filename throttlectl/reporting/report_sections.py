@@ -196,7 +196,7 @@ def margins_section(spec, comparison) -> Section:
 def robustness_section(spec, names, samples: int, seed: int, executor: str, figs: Path,
                        comfort: str, progress=None):
     from throttlectl.reporting.robustness_plots import plot_robustness
-    from throttlectl.studies.robustness import DEFAULT_VARY, robustness
+    from throttlectl.studies.robustness import robustness
 
     chosen = [n for n in ROBUSTNESS_STRATEGIES if n in names]
     sec = Section("robustness", "Robustness")
