@@ -140,4 +140,4 @@ def test_report_succeeds(tmp_path, plant):
     assert main(["report", plant, "-o", str(out), "--controllers", "none,notch_auto",
                  "--sweep-rpm", "1500"]) == 0
     html = (out / "index.html").read_text()
-    assert "Comfort versus responsiveness" in html  # the section of the Pareto sweep
+    assert "Comfort versus response time" in html  # the section of the Pareto sweep
