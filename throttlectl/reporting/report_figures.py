@@ -57,7 +57,9 @@ def _figure(figsize):
 def plot_time_histories(results: Sequence, names: Sequence[str], path: str | Path,
                         title: str = "") -> Path:
     """Small multiples: one row per group of strategies (:func:`groups`), columns engine torque
-    and seat acceleration, at most :data:`MAX_SERIES` series per panel."""
+    and seat acceleration, at most :data:`MAX_SERIES` series per panel; ``none`` (in every
+    row) grey and densely dotted, the others colours and line styles 0-4 of
+    :func:`series_styles`."""
     path = Path(path)
     by_name = dict(zip(names, results))
     rows = groups(names)
@@ -65,12 +67,15 @@ def plot_time_histories(results: Sequence, names: Sequence[str], path: str | Pat
     try:
         axes = np.atleast_2d(fig.subplots(len(rows), 2, sharex=True, squeeze=False))
         for r, group in enumerate(rows):
-            for name, style in zip(group, series_styles(len(group))):
+            others = iter(series_styles(MAX_SERIES - 1))
+            for name in group:
                 res = by_name[name]
                 s, t = res.signals, res.t_s
-                kw = dict(color=style["color"], linestyle=style["linestyle"], lw=1.3)
-                if name == "none":
-                    kw.update(color="0.35", linestyle="--", lw=1.1)
+                if name == "none":  # the reference: grey, the one line style no other uses
+                    kw = dict(color="0.45", linestyle=LINESTYLES[MAX_SERIES - 1], lw=1.4)
+                else:
+                    style = next(others)
+                    kw = dict(color=style["color"], linestyle=style["linestyle"], lw=1.3)
                 axes[r, 0].plot(t, s["engine_torque_Nm"], label=name, **kw)
                 if "seat_accel_mps2" in s:
                     axes[r, 1].plot(t, s["seat_accel_mps2"], label=name, **kw)

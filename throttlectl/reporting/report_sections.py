@@ -133,7 +133,7 @@ def strategies_section(spec, comparison, point, figs: Path, comfort: str) -> Sec
         sec.note(f"{n}: not included ({why})")
     sec.heading("Time histories")
     sec.figure(plot_time_histories(comparison.results, comparison.names, figs / "histories.png"),
-               "Engine torque and seat acceleration; no filter (grey dashed) in every row")
+               "Engine torque and seat acceleration; no filter (grey, dotted) in every row")
     frequency_response_blocks(sec, point, comparison, figs)
     return sec
 
