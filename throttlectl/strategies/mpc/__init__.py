@@ -37,6 +37,9 @@ def build_mpc(params: dict, context: DesignContext, source: str) -> MPCControlle
     """``type = "mpc"``: see ``controllers/mpc.toml`` for every parameter."""
     check_design_keys(params, MPC_KEYS, source)
     plant = require_plant(context, source)
+    if plant.vehicle_node is None:  # outputs are resolved by role (strategies/mpc/model.py)
+        raise ControllerFileError(source, "type", "the MPC tracks the vehicle acceleration: the "
+                                                  "plant needs a node with role = \"vehicle\"")
     backend = choice(params, "backend", BACKENDS, source)
     if importlib.util.find_spec(_BACKEND_PACKAGE[backend]) is None:
         raise ControllerFileError(source, "parameters.backend",

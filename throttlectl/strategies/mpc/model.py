@@ -21,8 +21,11 @@ quasi-static response to the torque the plant receives just before the sample (`
 the requests' own ``D`` is then 0), and ``projection`` maps the observer's ``(x, path states)``
 to ``w``. With the fast path modelled the inputs are ``(air_request, total_request)``.
 
-The shaft-torque output (oscillation penalty, soft torque limit) is that of the element just
-downstream of the engine node (:func:`shaft_element`), whatever its name.
+Outputs are resolved from the plant by *role*, never by element or node names: the acceleration
+is the vehicle node's (``role = "vehicle"``, the plant's ``vehicle_accel_mps2`` output), the
+shaft-torque output (oscillation penalty, soft torque limit) that of the element joining the
+engine node (``role = "engine"``) to the first driven inertia (:func:`shaft_element`; the clutch
+of Example 31.1, whatever it is called), unless the controller file names another element.
 """
 
 from __future__ import annotations
@@ -216,6 +219,11 @@ def reduce_model(plant, sample_time_s: float, cutoff_hz: float = DEFAULT_CUTOFF_
                                       "no single element joins the engine node "
                                       f"{plant.engine_node!r} to the driveline; name the "
                                       "element whose torque the design watches")
+    if plant.vehicle_node is None:
+        # The acceleration output is the vehicle node's (role "vehicle"), whatever its name.
+        raise ControllerFileError(DESIGN_SOURCE, "type",
+                                  "the MPC tracks the vehicle acceleration: the plant needs a "
+                                  "node with role = \"vehicle\"")
     outputs = ("vehicle_accel_mps2", f"{shaft}_torque_Nm")
     sys = plant.control_oriented
     A, B = sys.A, sys.B
