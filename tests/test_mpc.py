@@ -16,7 +16,8 @@ from throttlectl.strategies.mpc.daqp_backend import DAQPBackend
 from throttlectl.strategies.mpc.model import reduce_model
 from throttlectl.strategies.mpc.osqp_backend import OSQPBackend
 from throttlectl.strategies.mpc.problem import MPCSettings, SettingsError, make_problem
-from throttlectl.strategies.mpc.solution import Solution
+from throttlectl.strategies.mpc.solution import Solution, SolverError
+from throttlectl.strategies.shapers import InputShaper, zv
 from throttlectl.evaluation.scores import score
 from throttlectl.sim.loop import simulate
 from throttlectl.studies.case import Case
@@ -167,7 +168,7 @@ class _Failing:
         k = self.calls
         self.calls += 1
         if k in self.raise_:
-            raise RuntimeError("solver exploded")
+            raise SolverError("solver exploded")
         if k in self.fail:
             return Solution(False, "injected failure")
         return self.inner.solve(p)
@@ -192,16 +193,38 @@ def test_fallback_shifted_plan_then_feedforward(ex31_1):
     r = simulate(ex31_1, ctl)
     d = r.diagnostics
     assert d["solver_failures"] == 5
-    assert d["fallback_shifted_plan"] == 2 and d["fallback_feedforward"] == 3
+    assert d["fallback_shifted_plan"] == 2 and d["fallback_shaper"] == 3
     plan_before = commands[first_fail][2]
     assert commands[first_fail][0] == pytest.approx(plan_before[1])
     assert commands[first_fail + 1][0] == pytest.approx(plan_before[2])
-    # then the demand, moved towards at the rate limit
-    u, demand, _ = commands[first_fail + 2]
+    # then a ZV shaper on the shuffle mode that has run on the demand from the start (bumpless),
+    # moved towards at the rate limit
+    mode = ex31_1.modes().shuffle_mode
+    shaper = InputShaper.from_shaper(zv(mode.natural_frequency_hz, mode.damping_ratio), TS)
+    shaper.reset(r.signals["torque_demand_Nm"][0])
+    shaped = [shaper.step(demand) for _, demand, _ in commands]
     dr = settings.rate_max_Nm_per_s * TS
-    assert u == pytest.approx(min(demand, commands[first_fail + 1][0] + dr))
+    for k in range(first_fail + 2, first_fail + 5):
+        prev = commands[k - 1][0]
+        assert commands[k][0] == pytest.approx(min(prev + dr, max(prev - dr, shaped[k])))
+    assert shaped[first_fail + 2] != pytest.approx(commands[first_fail + 2][1])  # not the demand
     assert d["constraint_violations"] == 0
     assert math.isfinite(score(r)["p2p_seat_accel_mps2"])
+
+
+def test_non_solver_error_propagates(ex31_1):
+    """Only the solver's own error (SolverError) is a failure to fall back on; anything else a
+    backend raises is a bug and stops the run."""
+    class Buggy(_Failing):
+        def solve(self, p, x0=None, y0=None):
+            if self.calls == 3:
+                raise RuntimeError("a bug, not a solver failure")
+            return super().solve(p, x0, y0)
+
+    ctl = MPCController(ex31_1, MPCSettings(horizon=3, move_weight=1e-5), backend="daqp")
+    ctl.backend = Buggy(ctl.backend, ())
+    with pytest.raises(RuntimeError, match="a bug"):
+        simulate(ex31_1, ctl)
 
 
 # ---- bad input -----------------------------------------------------------------------------------

@@ -66,5 +66,6 @@ def build_mpc(params: dict, context: DesignContext, source: str) -> MPCControlle
                              formulation=formulation, qp_plugin=plugin, noise=noise,
                              cutoff_hz=cut, name=f"mpc ({backend}, N={settings.horizon}"
                                                  f"{', fast path' if fast else ''})",
-                             torque_path=path, use_fast=fast, shaft=element)
+                             torque_path=path, use_fast=fast, shaft=element,
+                             fallback_mode=context.first_mode)  # zv_auto's mode
 

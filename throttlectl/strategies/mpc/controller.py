@@ -2,10 +2,20 @@
 
 Each ECU step: the observer corrects its estimate with the measured speeds; the estimate is
 projected on the reduced control model; the backend solves the QP for the driver's demand and
-the load estimate; the first move is applied. If the solve fails (infeasible, not converged,
-solver error) the command is the previous plan shifted by one sample, else (no plan left) the
-feedforward command, i.e. the demand. Whatever the source, the command is finally projected on
-the hard limits (torque range and rate), so the engine never receives an infeasible command.
+the load estimate; the first move is applied. If the solve fails (infeasible, not converged, or
+the solver raised its own error, :class:`~throttlectl.strategies.mpc.solution.SolverError`) the
+command is the previous plan shifted by one sample, else (no plan left) the demand through a ZV
+input shaper on the design mode (:mod:`throttlectl.strategies.shapers`), never the raw demand,
+which excites the shuffle. The shaper runs on the demand at every step, solved or not, so its
+state is that of a shaper that has always run and switching to it is bumpless. Any other
+exception from a backend is a programming error and propagates. Whatever the source, the
+command is finally projected on the hard limits (torque range and rate), so the engine never
+receives an infeasible command.
+
+Diagnostics count separately: ``constraint_violations``, the QP solutions whose first move lies
+beyond a hard limit (by more than :data:`LIMIT_TOL_Nm`) *before* the projection, with the
+largest excess ``max_violation_Nm``; ``limit_projections``, the commands (of any source) the
+projection changed.
 
 A missing or non-finite measured speed is a :class:`~throttlectl.errors.SimulationError` naming
 the strategy, raised before the observer or a solver sees it
@@ -31,6 +41,8 @@ from throttlectl.strategies.mpc.daqp_backend import DAQPBackend
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
 from throttlectl.strategies.mpc.osqp_backend import OSQPBackend
 from throttlectl.strategies.mpc.problem import MPCProblem, MPCSettings, make_problem
+from throttlectl.strategies.mpc.solution import Solution, SolverError
+from throttlectl.strategies.shapers import InputShaper, zv
 from throttlectl.strategies.observer import KalmanObserver, NoiseModel, measured
 from throttlectl.strategies.requests import RequestLimits
 
@@ -90,6 +102,10 @@ class MPCController:
         Use the torque path's fast path, if it has one.
     shaft : str or None
         Element whose torque the design watches (None: the one downstream of the engine).
+    fallback_mode : Mode or None
+        Mode (``natural_frequency_hz`` [Hz], ``damping_ratio`` [-]) of the fallback ZV shaper;
+        None: the design plant's shuffle mode. A plant without an oscillatory mode falls back
+        to the demand's steady requests.
 
     Attributes
     ----------
@@ -103,7 +119,7 @@ class MPCController:
                  qp_plugin: str = "qpoases", noise: NoiseModel = NoiseModel(),
                  cutoff_hz: float = DEFAULT_CUTOFF_HZ, name: str | None = None,
                  torque_path: TorquePath | None = None, use_fast: bool = True,
-                 shaft: str | None = None):
+                 shaft: str | None = None, fallback_mode=None):
         self.sample_time_s = float(sample_time_s)
         self.design_torque_path = plant.torque_path if torque_path is None else torque_path
         self.model = reduce_model(plant, sample_time_s, cutoff_hz, self.design_torque_path,
@@ -117,14 +133,20 @@ class MPCController:
         self.limits = RequestLimits(self.observer.model, settings.torque_min_Nm,
                                     settings.torque_max_Nm, settings.rate_max_Nm_per_s)
         self.name = name or f"mpc ({backend}, N={settings.horizon})"
+        mode = plant.modes().shuffle_mode if fallback_mode is None else fallback_mode
+        self.fallback_shaper = None if mode is None else InputShaper.from_shaper(
+            zv(mode.natural_frequency_hz, mode.damping_ratio), self.sample_time_s,
+            name=f"zv {mode.natural_frequency_hz:.3g} Hz (MPC fallback)")
         self._reset_counters()
 
     def _reset_counters(self):
         self.solver_failures = 0
         self.fallback_shifted = 0
-        self.fallback_feedforward = 0
+        self.fallback_shaped = 0
         self.constraint_violations = 0
+        self.max_violation_Nm = 0.0
         self.projections = 0
+        self.last_status = ""
         self.solve_times_s: list[float] = []
         self.plan: np.ndarray | None = None
         self.plan_index = 0
@@ -134,6 +156,8 @@ class MPCController:
         measured(measurement, self.name)
         self._reset_counters()
         self.u_prev = self.limits.steady(float(demand_Nm))
+        if self.fallback_shaper is not None:
+            self.fallback_shaper.reset(float(demand_Nm))
         self.observer.reset(float(demand_Nm), measurement,
                             self.u_prev if self.uses_fast_path else None)
 
@@ -145,14 +169,16 @@ class MPCController:
         p = self.problem.parameter(z, self.u_prev, demand_Nm, load)
         pu = self.model.n_inputs
         u_ref = p[self.model.n_states + pu:self.model.n_states + 2 * pu]
+        # The fallback shaper always runs, so that its state is current when it is needed.
+        shaped = (float(demand_Nm) if self.fallback_shaper is None
+                  else self.fallback_shaper.step(float(demand_Nm)))
         t0 = time.perf_counter()
         try:
             sol = self.backend.solve(p, *(self._warm or (None, None)))
-        except Exception as exc:  # noqa: BLE001 - a solver must never stop the loop
-            from throttlectl.strategies.mpc.solution import Solution
-
-            sol = Solution(False, f"solver raised {type(exc).__name__}: {exc}")
+        except SolverError as exc:  # only the solver's own errors: a bug must surface
+            sol = Solution(False, str(exc))
         self.solve_times_s.append(time.perf_counter() - t0)
+        self.last_status = sol.status
         if sol.ok:
             self.plan = u_ref + np.asarray(sol.moves).reshape(-1, pu)
             self.plan_index = 0
@@ -166,13 +192,15 @@ class MPCController:
                 u = self.plan[self.plan_index].copy()
                 self.fallback_shifted += 1
             else:
-                u = u_ref.copy()               # the demand's steady requests
-                self.fallback_feedforward += 1
+                u = np.atleast_1d(self.limits.steady(shaped)).astype(float)
+                self.fallback_shaped += 1
         safe = self.limits.project(u, self.u_prev, x)
-        if np.max(np.abs(safe - u)) > LIMIT_TOL_Nm:
+        excess = float(np.max(np.abs(safe - u)))
+        if excess > LIMIT_TOL_Nm:
             self.projections += 1
-        if not self.limits.within(safe, self.u_prev, x, LIMIT_TOL_Nm):
-            self.constraint_violations += 1
+            if sol.ok:  # the QP's own answer broke a hard limit (counted before projection)
+                self.constraint_violations += 1
+                self.max_violation_Nm = max(self.max_violation_Nm, excess)
         self.u_prev = safe
         self.observer.predict(safe)
         if pu == 1:
@@ -210,8 +238,9 @@ class MPCController:
             "solver_failures": self.solver_failures,
             "constraint_violations": self.constraint_violations,
             "fallback_shifted_plan": self.fallback_shifted,
-            "fallback_feedforward": self.fallback_feedforward,
+            "fallback_shaper": self.fallback_shaped,
             "limit_projections": self.projections,
+            "max_violation_Nm": self.max_violation_Nm,
             "solve_median_ms": float(np.median(times)) if times.size else float("nan"),
             "solve_max_ms": float(times.max()) if times.size else float("nan"),
         }

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from throttlectl.strategies.mpc.problem import MPCProblem, ParametricQP
-from throttlectl.strategies.mpc.solution import BackendUnavailable, Solution
+from throttlectl.strategies.mpc.solution import BackendUnavailable, Solution, SolverError
 
 
 @dataclass(frozen=True)
@@ -74,11 +74,14 @@ class OSQPBackend:
         if not np.all(np.isfinite(p)):  # a solver is never handed a NaN (see casadi_backend)
             return Solution(False, "non-finite QP parameter")
         q, l, u = self.qp.vectors(p)
-        self.solver.update(q=q, l=l, u=u)
-        if x0 is not None:
-            self.solver.warm_start(x=self.qp.scale(x0), y=y0)
-        with quiet_stdout():
-            res = self.solver.solve(raise_error=False)
+        try:
+            self.solver.update(q=q, l=l, u=u)
+            if x0 is not None:
+                self.solver.warm_start(x=self.qp.scale(x0), y=y0)
+            with quiet_stdout():
+                res = self.solver.solve(raise_error=False)
+        except self._osqp.OSQPException as exc:  # the solver's own error: the controller falls back
+            raise SolverError(f"osqp: {exc}") from exc
         self.last_iterations = int(res.info.iter)
         if res.info.status_val == self._interrupted:
             # OSQP catches Ctrl-C itself while it iterates and only reports it: pass it on, or

@@ -13,6 +13,12 @@ class BackendUnavailable(ThrottlectlError, ImportError):
     """The solver a backend needs is not installed (or lacks the QP plugin asked for)."""
 
 
+class SolverError(ThrottlectlError):
+    """The QP solver itself raised (its own error type, e.g. ``osqp.OSQPException``), converted
+    by the backend. The controller falls back on it; any other exception from a backend is a
+    programming error and propagates."""
+
+
 @dataclass(frozen=True)
 class Solution:
     """Result of one solve.
