@@ -84,7 +84,7 @@ def test_solver_error_falls_back_to_the_shaper(ex31_1, monkeypatch):
     i.e. exactly what the ``zv_auto`` controller file commands on the same plant and mode."""
     ctl = MPCController(ex31_1, SETTINGS, TS, backend="osqp",
                         fallback_mode=ex31_1.modes().shuffle_mode)
-    monkeypatch.setattr(ctl.backend.solver, "solve", _raising_solve)
+    monkeypatch.setattr(osqp.OSQP, "solve", _raising_solve)  # every instance
     res = run_case(Case(ex31_1, strategy=ctl))
     d = res.diagnostics
     steps = len(ctl.solve_times_s)
@@ -102,6 +102,29 @@ def test_programming_error_surfaces(ex31_1, monkeypatch):
     def broken(*args, **kwargs):
         raise TypeError("a bug, not a solver failure")
 
-    monkeypatch.setattr(ctl.backend.solver, "solve", broken)
+    monkeypatch.setattr(osqp.OSQP, "solve", broken)
     with pytest.raises(TypeError, match="a bug"):
         run_case(Case(ex31_1, strategy=ctl))
+
+
+def test_reset_controller_runs_as_a_fresh_one(ex31_1):
+    """OSQP keeps its iterates and adapted rho between solves; ``reset`` must clear them, so a
+    second run of the same controller repeats the first one solve by solve (same iteration
+    counts, same commands; before the fix its median step took ~1500 iterations against 25)."""
+    ctl = MPCController(ex31_1, SETTINGS, TS, backend="osqp")
+    inner = ctl.backend.solve
+    iterations = []
+
+    def counting(p, x0=None, y0=None):
+        sol = inner(p, x0, y0)
+        iterations.append(ctl.backend.last_iterations)
+        return sol
+
+    ctl.backend.solve = counting
+    runs = []
+    for _ in range(2):
+        iterations.clear()
+        res = run_case(Case(ex31_1, strategy=ctl))
+        runs.append((list(iterations), res.result.signals["torque_command_Nm"]))
+    assert runs[0][0] == runs[1][0]
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])

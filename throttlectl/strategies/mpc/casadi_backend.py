@@ -54,6 +54,10 @@ class CasadiBackend:
             self._function = _compile(problem, plugin, ca)
         self._ca = ca
 
+    def reset(self) -> None:
+        """Nothing to reset: the compiled function takes no warm start (qpOASES is initialised
+        on every call through CasADi's conic interface)."""
+
     def solve(self, p: np.ndarray, x0=None, y0=None) -> Solution:
         if not np.all(np.isfinite(p)):
             # CasADi's conic checks its bounds (NaN fails "LBA <= UBA") and, on that exception,

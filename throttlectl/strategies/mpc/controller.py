@@ -155,6 +155,11 @@ class MPCController:
     def reset(self, demand_Nm, measurement):
         measured(measurement, self.name)
         self._reset_counters()
+        # The solver's own state (OSQP: iterates, adapted rho) must not outlive a run: a reset
+        # controller runs as a fresh one (test wrappers of a backend may have no reset).
+        solver_reset = getattr(self.backend, "reset", None)
+        if solver_reset is not None:
+            solver_reset()
         self.u_prev = self.limits.steady(float(demand_Nm))
         if self.fallback_shaper is not None:
             self.fallback_shaper.reset(float(demand_Nm))

@@ -36,6 +36,9 @@ class DAQPBackend:
         self.A = np.ascontiguousarray(self.qp.A.toarray()[self.qp.n_bounds:])
         self.formulation = formulation
 
+    def reset(self) -> None:
+        """Nothing carries over between solves (each call starts from scratch)."""
+
     def solve(self, p: np.ndarray, x0=None, y0=None) -> Solution:
         if not np.all(np.isfinite(p)):  # a solver is never handed a NaN (see casadi_backend)
             return Solution(False, "non-finite QP parameter")

@@ -57,15 +57,27 @@ class OSQPBackend:
         self.problem = problem
         self.qp: ParametricQP = problem.qp(formulation)
         self.formulation = formulation
-        q, l, u = self.qp.vectors(np.zeros(problem.n_parameters))
-        self.solver = osqp.OSQP()
-        self.solver.setup(sp.triu(self.qp.H, format="csc"), q, self.qp.A, l, u, verbose=False,
-                          eps_abs=options.eps_abs, eps_rel=options.eps_rel,
-                          polishing=options.polishing, max_iter=options.max_iter,
-                          adaptive_rho=options.adaptive_rho, scaling=options.scaling,
-                          time_limit=options.time_limit_s, warm_starting=True)
+        self.options = options
+        self._P = sp.triu(self.qp.H, format="csc")
         self._solved = osqp.SolverStatus.OSQP_SOLVED
         self._interrupted = osqp.SolverStatus.OSQP_SIGINT
+        self.reset()
+
+    def reset(self) -> None:
+        """A fresh solver: set up again, so that nothing of a previous run carries over.
+
+        OSQP keeps, between solves, the last primal and dual iterates (its internal warm start)
+        and the step size rho it adapted; after a whole run these start the next run's first
+        QP far from its solution with a rho tuned to the last one (measured on ``ex31_1``:
+        median 14 ms per step in a second run against 0.2 ms in the first, ~1500 against ~25
+        iterations). A new setup costs about a millisecond, once per run."""
+        o = self.options
+        q, l, u = self.qp.vectors(np.zeros(self.problem.n_parameters))
+        self.solver = self._osqp.OSQP()
+        self.solver.setup(self._P, q, self.qp.A, l, u, verbose=False,
+                          eps_abs=o.eps_abs, eps_rel=o.eps_rel, polishing=o.polishing,
+                          max_iter=o.max_iter, adaptive_rho=o.adaptive_rho, scaling=o.scaling,
+                          time_limit=o.time_limit_s, warm_starting=True)
         self.last_iterations = 0
 
     def solve(self, p: np.ndarray, x0: np.ndarray | None = None,
