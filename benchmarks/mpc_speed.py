@@ -1,17 +1,29 @@
-"""Speed of the anti-jerk MPC on Example 31.1: N = 30, Ts = 10 ms (issue 6, item 7).
+"""Speed and accuracy of the anti-jerk MPC backends at N = 30, Ts = 10 ms (issue 6 item 7, issue 12 item 3).
 
-Runs the 8 s ``ex31_1`` closed loop once per backend and prints one JSON line:
+The bundled MPC (``controllers/mpc.toml``, only ``backend`` / ``formulation`` / ``qp_plugin``
+changed) on two problems: ``ex31_1``, the book's plant ``genta_ex31_1`` (ideal torque step), and
+``ex31_1_si``, ``genta_ex31_1_si`` (the QP augmented with the SI engine's torque path: delay
+registers, manifold lag, spark fast path as a second input). Each runs the 8 s ``ex31_1``
+manoeuvre (800 ECU steps) through :func:`throttlectl.studies.pipeline.run_case`.
 
-* per backend, the per-step solve time ``median_ms`` / ``p99_ms`` / ``max_ms`` and the whole
-  closed loop ``loop_s`` (simulation included), plus the largest difference of the applied
-  torque from the daqp reference run ``max_move_error_Nm``;
-* ``control_optimal``: python-control's ``control.optimal`` MPC (``solve_ocp``, SLSQP) on the
-  same reduced model, cost and limits, on ``--optimal-steps`` states of the reference run (it is
-  slow), its first move compared with the QP's;
-* ``ratios``: each solver's median and p99 over the daqp condensed reference.
+Prints one JSON line. Per problem and backend, for a *fresh* controller and for one *re-used*
+(reset by the next run, as a sweep would do):
 
-Usage: ``python benchmarks/mpc_speed.py [--optimal-steps 3]``. Timings are wall-clock on a
-shared machine: compare within one run.
+* ``median_ms``, ``p99_ms``: per-step solve time of the first such run;
+* ``p99_noise_free_ms``: the same closed loop (hence the same QPs) run ``--replays`` times, each
+  step's minimum over the replays, then its p99: this machine's 4 ms scheduler quantum
+  otherwise dominates any p99;
+* ``max_first_move_error_Nm``: over every step's QP, the largest difference of the backend's
+  first move from daqp's on the same QP (the condensed QP solved exactly);
+* ``solver_failures``, ``inaccurate`` (OSQP "solved inaccurate" statuses), and for OSQP the
+  iteration counts ``iterations_p99`` / ``iterations_max``.
+
+Plus ``control_optimal``: python-control's ``control.optimal`` (``solve_ocp``, SLSQP) on the
+``ex31_1`` problem's reduced model, cost and hard limits, on ``--optimal-steps`` steps of the
+daqp run (it is slow), its first move compared with daqp's.
+
+Usage: ``python benchmarks/mpc_speed.py [--replays 5] [--optimal-steps 3] [--problems ex31_1,ex31_1_si]
+[--backends osqp_condensed,...]``. Timings are wall-clock on a shared machine: compare within one run.
 """
 
 from __future__ import annotations
@@ -26,16 +38,18 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from throttlectl.strategies.mpc.controller import MPCController  # noqa: E402
-from throttlectl.strategies.mpc.osqp_backend import quiet_stdout  # noqa: E402
-from throttlectl.strategies.mpc.problem import MPCSettings  # noqa: E402
+from throttlectl.io.bundled import bundled_dir  # noqa: E402
+from throttlectl.io.tablereader import read_toml  # noqa: E402
+from throttlectl.errors import ControllerFileError  # noqa: E402
 from throttlectl.plant.driveline import load_plant  # noqa: E402
-from throttlectl.evaluation.scores import score  # noqa: E402
-from throttlectl.sim.loop import simulate  # noqa: E402
+from throttlectl.strategies.controller_file import load_controller_dict  # noqa: E402
+from throttlectl.strategies.mpc.daqp_backend import DAQPBackend  # noqa: E402
+from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, quiet_stdout  # noqa: E402
+from throttlectl.studies.case import Case  # noqa: E402
+from throttlectl.studies.pipeline import run_case  # noqa: E402
 
-SETTINGS = MPCSettings(horizon=30, accel_weight=1.0, move_weight=1e-5, rate_max_Nm_per_s=3000.0,
-                       jerk_max_mps3=30.0, shaft_torque_max_Nm=45.0)
-CASES = {
+PROBLEMS = {"ex31_1": "genta_ex31_1", "ex31_1_si": "genta_ex31_1_si"}
+BACKENDS = {
     "daqp_condensed": dict(backend="daqp"),
     "osqp_condensed": dict(backend="osqp", formulation="condensed"),
     "osqp_sparse": dict(backend="osqp", formulation="sparse"),
@@ -44,32 +58,92 @@ CASES = {
 }
 
 
-class Recording(MPCController):
-    """Keeps the QP parameter of every step (for control.optimal)."""
+def record(backend) -> list:
+    """Make ``backend`` keep each solve's parameter, solution and (OSQP) iteration count; the
+    list it appends to is returned. The backend object itself stays (the controller warm
+    starts OSQP only when its backend is an OSQPBackend)."""
+    log: list[tuple[np.ndarray, object, int]] = []
+    inner = backend.solve
 
-    def step(self, demand_Nm, measurement):
-        x = self.observer.x_pred + self.observer.gain @ (
-            np.array([measurement["engine_speed_radps"], measurement["wheel_speed_radps"]])
-            - self.observer.model.C @ self.observer.x_pred)
-        z = self.model.projection @ x[:-1]
-        self.params.append(self.problem.parameter(z, self.u_prev, demand_Nm, float(x[-1])))
-        return super().step(demand_Nm, measurement)
+    def solve(p, x0=None, y0=None):
+        sol = inner(p, x0, y0)
+        log.append((p.copy(), sol, getattr(backend, "last_iterations", 0)))
+        return sol
+
+    backend.solve = solve
+    return log
 
 
-def run_case(plant, **kw):
+def make_controller(plant, options):
+    table = read_toml(bundled_dir("controllers") / "mpc.toml", ControllerFileError)
+    table["parameters"].update(options)
     with quiet_stdout():  # qpOASES prints a banner per instance
-        ctl = Recording(plant, SETTINGS, **kw)
-    ctl.params = []
-    t0 = time.perf_counter()
-    result = simulate(plant, ctl)
-    loop_s = time.perf_counter() - t0
-    times = np.array(ctl.solve_times_s) * 1e3
-    return ctl, result, {
-        "median_ms": float(np.median(times)), "p99_ms": float(np.percentile(times, 99)),
-        "max_ms": float(times.max()), "loop_s": loop_s, "steps": int(times.size),
-        "solver_failures": ctl.solver_failures,
-        "p2p_seat_accel_mps2": score(result)["p2p_seat_accel_mps2"],
-    }
+        ctl = load_controller_dict(table, plant.modes().shuffle_mode, plant=plant,
+                                   source="controllers/mpc.toml")
+    ctl.solve_log = record(ctl.backend)
+    return ctl
+
+
+def run(plant, ctl):
+    """One closed loop; the per-step solve times [ms] and the recorded solves."""
+    ctl.solve_log.clear()
+    with quiet_stdout():
+        run_case(Case(plant, strategy=ctl))
+    return np.array(ctl.solve_times_s) * 1e3, list(ctl.solve_log)
+
+
+def first_move_error(reference: DAQPBackend, log, pu: int) -> float:
+    """Largest |u~_0 - u~_0(daqp)| [N m] over the recorded solves (failed solves skipped)."""
+    worst = 0.0
+    for p, sol, _ in log:
+        if not sol.ok:
+            continue
+        ref = reference.solve(p)
+        worst = max(worst, float(np.max(np.abs(np.asarray(sol.moves[:pu])
+                                                - np.asarray(ref.moves[:pu])))))
+    return worst
+
+
+def summary(times: list[np.ndarray], logs: list, reference, pu: int) -> dict:
+    first, log = times[0], logs[0]
+    steps = min(t.size for t in times)
+    best = np.min(np.vstack([t[:steps] for t in times]), axis=0)
+    iters = np.array([it for _, _, it in log])
+    statuses = [sol.status for _, sol, _ in log]
+    out = {"median_ms": float(np.median(first)), "p99_ms": float(np.percentile(first, 99)),
+           "p99_noise_free_ms": float(np.percentile(best, 99)),
+           "median_noise_free_ms": float(np.median(best)),
+           "max_first_move_error_Nm": first_move_error(reference, log, pu),
+           "solver_failures": int(sum(not sol.ok for _, sol, _ in log)),
+           "inaccurate": int(sum("inaccurate" in s for s in statuses)), "steps": int(first.size)}
+    if iters.any():
+        out["iterations_median"] = float(np.median(iters))
+        out["iterations_p99"] = float(np.percentile(iters, 99))
+        out["iterations_max"] = int(iters.max())
+    return out
+
+
+def bench_backend(plant, options, replays: int, reference):
+    """Fresh: ``replays`` new controllers; re-used: the last of them run ``replays`` times more."""
+    fresh_t, fresh_logs = [], []
+    for _ in range(replays):
+        ctl = make_controller(plant, options)
+        t, log = run(plant, ctl)
+        fresh_t.append(t)
+        fresh_logs.append(log)
+    reused_t, reused_logs = [], []
+    for _ in range(replays):
+        t, log = run(plant, ctl)
+        reused_t.append(t)
+        reused_logs.append(log)
+    pu = ctl.model.n_inputs
+    entry = {"fresh": summary(fresh_t, fresh_logs, reference, pu),
+             "reused": summary(reused_t, reused_logs, reference, pu)}
+    inner = ctl.backend
+    if isinstance(inner, OSQPBackend):
+        entry["qp_variables"] = int(inner.qp.n_variables)
+        entry["qp_constraints"] = int(inner.qp.A.shape[0])
+    return ctl, entry
 
 
 def control_optimal(problem, params, reference_moves):
@@ -77,6 +151,7 @@ def control_optimal(problem, params, reference_moves):
     same quadratic cost with the Riccati terminal cost; the soft limits are left out)."""
     import control
     import control.optimal as opt
+    import scipy.optimize
 
     m, s = problem.model, problem.settings
     n = m.n_states
@@ -108,48 +183,49 @@ def control_optimal(problem, params, reference_moves):
         xi0 = p[:n + 1]
         cons = [opt.input_range_constraint(sys_d, [s.torque_min_Nm - u_r], [s.torque_max_Nm - u_r]),
                 # the rate limit on u~_k - u~_{k-1}: linear in (xi, u)
-                (__import__("scipy.optimize").optimize.LinearConstraint,
+                (scipy.optimize.LinearConstraint,
                  np.concatenate([np.zeros(n), [-1.0], [1.0]])[None, :], [-dr], [dr])]
         t0 = time.perf_counter()
         res = opt.solve_ocp(sys_d, timepts, xi0, stage, cons, terminal_cost=terminal,
                             initial_guess=np.full((1, s.horizon + 1), xi0[-1]), print_summary=False)
         times.append(time.perf_counter() - t0)
         ok += bool(res.success)
-        out.append(abs(float(res.inputs[0, 0]) + u_r - ref))
+        out.append(abs(float(res.inputs[0, 0]) - ref))
     return {"median_ms": float(np.median(times) * 1e3), "p99_ms": float(np.max(times) * 1e3),
             "steps": len(times), "converged": ok, "max_first_move_error_Nm": float(max(out)),
-            "note": "SLSQP through control.optimal.solve_ocp, hard limits only, on steps "
-                    "sampled from the daqp closed loop"}
+            "note": "SLSQP through control.optimal.solve_ocp, hard limits only (the bundled "
+                    "soft jerk and shaft-torque limits are left out, so the comparison is loose "
+                    "where they act), on steps of the daqp closed loop"}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--replays", type=int, default=5)
     ap.add_argument("--optimal-steps", type=int, default=3)
+    ap.add_argument("--problems", default=",".join(PROBLEMS))
+    ap.add_argument("--backends", default=",".join(BACKENDS))
     args = ap.parse_args(argv)
-    plant = load_plant("genta_ex31_1")
-    report = {"plant": "genta_ex31_1", "horizon": SETTINGS.horizon, "ts_s": 0.01,
-              "manoeuvre": "ex31_1 (8 s, 800 ECU steps)", "solvers": {}}
-    reference = None
-    for name, kw in CASES.items():
-        ctl, result, entry = run_case(plant, **kw)
-        cmd = result.signals["torque_command_Nm"][1::10]
-        if reference is None:
-            reference, ref_ctl = cmd, ctl
-        entry["max_move_error_Nm"] = float(np.max(np.abs(cmd - reference)))
-        if name.startswith("osqp"):
-            entry["qp_variables"] = int(ctl.backend.qp.n_variables)
-            entry["qp_constraints"] = int(ctl.backend.qp.A.shape[0])
-        report["solvers"][name] = entry
-    # control.optimal on states from the tip-in (where the limits are active) and cruise.
-    picks = [20, 21, 60][: args.optimal_steps]
-    params = [ref_ctl.params[k] for k in picks]
-    ref_moves = [reference[k] for k in picks]
-    report["solvers"]["control_optimal"] = control_optimal(ref_ctl.problem, params, ref_moves)
-    base = report["solvers"]["daqp_condensed"]
-    report["ratios"] = {
-        name: {"median_over_daqp": e["median_ms"] / base["median_ms"],
-               "p99_over_daqp": e["p99_ms"] / base["p99_ms"]}
-        for name, e in report["solvers"].items() if name != "daqp_condensed"}
+    report = {"controller": "controllers/mpc.toml", "horizon": 30, "ts_s": 0.01,
+              "manoeuvre": "ex31_1 (8 s, 800 ECU steps)", "replays": args.replays,
+              "problems": {}}
+    for problem in args.problems.split(","):
+        plant = load_plant(PROBLEMS[problem])
+        ref_ctl = make_controller(plant, BACKENDS["daqp_condensed"])
+        reference = DAQPBackend(ref_ctl.problem)
+        entries = {"plant": PROBLEMS[problem], "qp_inputs": ref_ctl.model.n_inputs,
+                   "model_states": ref_ctl.model.n_states, "solvers": {}}
+        for name in args.backends.split(","):
+            ctl, entries["solvers"][name] = bench_backend(plant, BACKENDS[name], args.replays,
+                                                          reference)
+            if name == "daqp_condensed":
+                daqp_log = ctl.solve_log
+        if problem == "ex31_1" and args.optimal_steps > 0 and "daqp_condensed" in entries["solvers"]:
+            # control.optimal on the tip-in (limits active) and at cruise.
+            picks = [20, 21, 60][: args.optimal_steps]
+            params = [daqp_log[k][0] for k in picks]
+            moves = [float(daqp_log[k][1].moves[0]) for k in picks]
+            entries["solvers"]["control_optimal"] = control_optimal(ref_ctl.problem, params, moves)
+        report["problems"][problem] = entries
     print(json.dumps(report, allow_nan=False))
 
 
