@@ -261,18 +261,28 @@ def build_qp(problem, formulation: str) -> ParametricQP:
                    NU)
 
 
+SLACK_SCALE = 0.01
+"""The slacks' solver variable is this fraction of the one whose Hessian diagonal equals the
+inputs' mean. The exact (linear) slack penalty is what slows OSQP at a tip-in or tip-out: with
+``slack_linear_weight = 0`` the slowest steps of ``ex31_1`` take 150 ADMM iterations instead of
+1500. Shrinking the slacks' scale (the minimiser is unchanged) measured, at the 99th percentile
+of the ``ex31_1`` closed loop: 1500 iterations at 1, 725 at 0.1, 550 at 0.01, 2275 at 10; on
+``genta_ex31_1_si`` 2225 / 1650 / 625 (0.001: 700)."""
+
+
 def _scaled(H, Qp, q0, A, Lp, l0, Up, u0, n_dec, n_bounds, formulation, NU) -> ParametricQP:
     """Scale the QP for first-order solvers (the raw condensed Hessian has a condition number
     of ~4e6, mostly from the slack weights; OSQP then stalls or stops 'inaccurate').
 
-    Slack variables are scaled so their Hessian diagonal equals the inputs' mean, the cost is
+    Slack variables are scaled so their Hessian diagonal equals the inputs' mean (times
+    :data:`SLACK_SCALE` squared), the cost is
     divided by that mean, and general rows (not the leading simple bounds) to unit norm. The
     minimiser is unchanged; only the solver's coordinates are."""
     diag = np.diag(H)
     ref = float(np.mean(diag[:NU]))
     x_scale = np.ones(H.shape[0])
     if diag.size > n_dec:
-        x_scale[n_dec:] = np.sqrt(ref / diag[n_dec:])
+        x_scale[n_dec:] = SLACK_SCALE * np.sqrt(ref / diag[n_dec:])
     S = np.diag(x_scale)
     H = S @ H @ S / ref
     Qp, q0 = (S @ Qp) / ref, (x_scale * q0) / ref
