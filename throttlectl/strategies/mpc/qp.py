@@ -261,13 +261,15 @@ def build_qp(problem, formulation: str) -> ParametricQP:
                    NU)
 
 
-SLACK_SCALE = 0.01
-"""The slacks' solver variable is this fraction of the one whose Hessian diagonal equals the
-inputs' mean. The exact (linear) slack penalty is what slows OSQP at a tip-in or tip-out: with
-``slack_linear_weight = 0`` the slowest steps of ``ex31_1`` take 150 ADMM iterations instead of
-1500. Shrinking the slacks' scale (the minimiser is unchanged) measured, at the 99th percentile
-of the ``ex31_1`` closed loop: 1500 iterations at 1, 725 at 0.1, 550 at 0.01, 2275 at 10; on
-``genta_ex31_1_si`` 2225 / 1650 / 625 (0.001: 700)."""
+SLACK_SCALE = 1.0
+"""Extra factor on the slacks' solver scale (the minimiser does not depend on it; only a
+first-order solver's path does). Kept at 1 after measuring it (bundled ``mpc`` file, OSQP
+condensed, 800-step ``ex31_1`` closed loop, ADMM iterations median / p99): the exact (linear)
+slack penalty is what makes the tip-in and tip-out steps slow (``slack_linear_weight = 0``: p99
+150 instead of 1150-1500). A factor 0.01 cut the p99 on ``genta_ex31_1_si`` from 1975 to 450
+(and removed its one max-iteration failure) but, with the controller's shifted warm start, raised
+``genta_ex31_1``'s median from 25 to 850 (p99 1150 -> 1475); without that warm start 0.01 gives
+75 / 550 and 25 / 600. No factor reached the ~150 iterations a 1 ms p99 needs."""
 
 
 def _scaled(H, Qp, q0, A, Lp, l0, Up, u0, n_dec, n_bounds, formulation, NU) -> ParametricQP:
