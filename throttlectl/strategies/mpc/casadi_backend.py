@@ -55,8 +55,8 @@ class CasadiBackend:
         self._ca = ca
 
     def reset(self) -> None:
-        """Nothing to reset: the compiled function takes no warm start (qpOASES is initialised
-        on every call through CasADi's conic interface)."""
+        """Nothing to reset here: the compiled function is given no warm start (measured by
+        ``benchmarks/mpc_speed.py``: a re-used controller solves as fast as a fresh one)."""
 
     def solve(self, p: np.ndarray, x0=None, y0=None) -> Solution:
         if not np.all(np.isfinite(p)):
