@@ -54,6 +54,10 @@ class CasadiBackend:
             self._function = _compile(problem, plugin, ca)
         self._ca = ca
 
+    def reset(self) -> None:
+        """Nothing to reset here: the compiled function is given no warm start (measured by
+        ``benchmarks/mpc_speed.py``: a re-used controller solves as fast as a fresh one)."""
+
     def solve(self, p: np.ndarray, x0=None, y0=None) -> Solution:
         if not np.all(np.isfinite(p)):
             # CasADi's conic checks its bounds (NaN fails "LBA <= UBA") and, on that exception,

@@ -261,18 +261,30 @@ def build_qp(problem, formulation: str) -> ParametricQP:
                    NU)
 
 
+SLACK_SCALE = 1.0
+"""Extra factor on the slacks' solver scale (the minimiser does not depend on it; only a
+first-order solver's path does). Kept at 1 after measuring it (bundled ``mpc`` file, OSQP
+condensed, 800-step ``ex31_1`` closed loop, ADMM iterations median / p99): the exact (linear)
+slack penalty is what makes the tip-in and tip-out steps slow (``slack_linear_weight = 0``: p99
+150 instead of 1150-1500). A factor 0.01 cut the p99 on ``genta_ex31_1_si`` from 1975 to 450
+(and removed its one max-iteration failure) but, with the controller's shifted warm start, raised
+``genta_ex31_1``'s median from 25 to 850 (p99 1150 -> 1475); without that warm start 0.01 gives
+75 / 550 and 25 / 600. No factor reached the ~150 iterations a 1 ms p99 needs."""
+
+
 def _scaled(H, Qp, q0, A, Lp, l0, Up, u0, n_dec, n_bounds, formulation, NU) -> ParametricQP:
     """Scale the QP for first-order solvers (the raw condensed Hessian has a condition number
     of ~4e6, mostly from the slack weights; OSQP then stalls or stops 'inaccurate').
 
-    Slack variables are scaled so their Hessian diagonal equals the inputs' mean, the cost is
+    Slack variables are scaled so their Hessian diagonal equals the inputs' mean (times
+    :data:`SLACK_SCALE` squared), the cost is
     divided by that mean, and general rows (not the leading simple bounds) to unit norm. The
     minimiser is unchanged; only the solver's coordinates are."""
     diag = np.diag(H)
     ref = float(np.mean(diag[:NU]))
     x_scale = np.ones(H.shape[0])
     if diag.size > n_dec:
-        x_scale[n_dec:] = np.sqrt(ref / diag[n_dec:])
+        x_scale[n_dec:] = SLACK_SCALE * np.sqrt(ref / diag[n_dec:])
     S = np.diag(x_scale)
     H = S @ H @ S / ref
     Qp, q0 = (S @ Qp) / ref, (x_scale * q0) / ref
