@@ -382,3 +382,20 @@ def test_a_bundled_variant_that_is_not_the_same_plant_is_refused(tmp_path, monke
     assert load_plant_spec("base_nonlinear").vehicle.mass == 1200.0
     truth, why = report.nonlinear_variant(load_plant_spec("base"))
     assert truth is None and "no bundled plant is the bundled base plus a [nonlinear]" in why
+
+
+@pytest.mark.parametrize("controller", ["none", "notch_auto", "active_damping", "mpc"])
+def test_an_engine_node_of_another_name_runs_every_kind_of_strategy(tmp_path, controller):
+    # Signals are found by role: an engine node named "flywheel" gives the bundled plant's run
+    # exactly (it crashed with KeyError 'engine_speed_radps' before).
+    text = (bundled_dir("plants") / "genta_ex31_1.toml").read_text()
+    renamed = (text.replace('name = "engine"\nrole = "engine"', 'name = "flywheel"\nrole = "engine"')
+               .replace('nodes = ["engine", "gearbox"]', 'nodes = ["flywheel", "gearbox"]')
+               .replace('name = "genta_ex31_1"', 'name = "flywheel_car"'))
+    assert renamed.count('"flywheel"') == 2
+    path = tmp_path / "flywheel_car.toml"
+    path.write_text(renamed)
+    got = pipeline.run_case(Case(str(path), strategy=controller)).scores
+    ref = pipeline.run_case(Case("genta_ex31_1", strategy=controller)).scores
+    for key in ("p2p_seat_accel_mps2", "residual_wd_rms_mps2", "response_time_s"):
+        assert got[key] == pytest.approx(ref[key], rel=1e-9), key

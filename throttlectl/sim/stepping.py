@@ -244,4 +244,6 @@ class LinearSimPlant:
         out["drag_torque_Nm"] = drag
         wheel = [states[:, i] for i in self._wheel_indices]
         out["wheel_speed_radps"] = np.mean(wheel, axis=0) if wheel else np.full(len(states), np.nan)
+        # By role: the engine node need not be named "engine".
+        out["engine_speed_radps"] = states[:, self.engine_speed_index]
         return out
