@@ -115,7 +115,20 @@ def plant_spec(plant):
 
 
 def prepare(case: Case) -> PreparedCase:
-    """Build the case's plants and design its strategy (everything before the run)."""
+    """Build the case's plants and design its strategy (everything before the run).
+
+    Designs run with BLAS on one thread (:func:`throttlectl.sim.loop.single_threaded_blas`), as
+    the run does: their matrices are small (a 14-state plant, a 30-step QP), and on the shared
+    2-core machine a threaded BLAS made a sweep's designs, runs and scores 2.6 times slower
+    (36 cases: 12.4 s against 4.8 s).
+    """
+    from throttlectl.sim.loop import single_threaded_blas
+
+    with single_threaded_blas():
+        return _prepare(case)
+
+
+def _prepare(case: Case) -> PreparedCase:
     if not isinstance(case, Case):
         raise SimulationError(f"expected a Case, got {type(case).__name__}")
     point = plant_point(case.plant, case.gear, case.engine_speed_rpm, case.linear)
@@ -147,10 +160,17 @@ def run_case(case: Case | PreparedCase) -> CaseResult:
     that crossing is not a response time; the other scores stay, so that tables still show how
     bad the run is. ``Scores.responses`` (each event's crossing) are kept as measured.
     """
+    from throttlectl.sim.loop import single_threaded_blas
+
+    with single_threaded_blas():  # designs, run and scores: see prepare
+        return _run_case(case)
+
+
+def _run_case(case: Case | PreparedCase) -> CaseResult:
     from throttlectl.evaluation.scores import Scores, score
     from throttlectl.sim.loop import simulate
 
-    prepared = case if isinstance(case, PreparedCase) else prepare(case)
+    prepared = case if isinstance(case, PreparedCase) else _prepare(case)
     settings = case_settings(prepared.case)
     result = simulate(prepared.point.simulated, prepared.strategy, prepared.case.manoeuvre,
                       settings)

@@ -46,6 +46,27 @@ def sweep_row(case: Case) -> dict:
     return row
 
 
+def sweep_point_rows(cases: Sequence[Case]) -> list[dict]:
+    """The rows of the cases of one operating point, in order: one task of the executors.
+
+    A task per operating point, not per case: the plant built at the point, its discretisation
+    (ZOH maps) and its first mode are built once in the worker (the plant memo of
+    :mod:`throttlectl.studies.pipeline`) and shared by every strategy of the point, and a
+    worker receives one message per point. Each row is :func:`sweep_row` of its case, so the
+    rows equal the one-case path bit for bit.
+    """
+    return [sweep_row(case) for case in cases]
+
+
+def point_chunks(cases: Sequence[Case]) -> list[tuple[Case, ...]]:
+    """The cases grouped by plant and operating point (gear, engine speed), in first-seen
+    order, each group in case order."""
+    groups: dict[tuple, list[Case]] = {}
+    for case in cases:
+        groups.setdefault((str(case.plant), case.gear, case.engine_speed_rpm), []).append(case)
+    return [tuple(g) for g in groups.values()]
+
+
 def _or_nan(value):
     return math.nan if value is None else value
 
@@ -131,7 +152,11 @@ def sweep(plant: str, controllers: Sequence[str], gears: Sequence[int], rpms: Se
 
     cases = sweep_cases(plant, controllers, gears, rpms, manoeuvre, settings)
     kind = executor.partition(":")[0]
-    rows = run_items(sweep_row, cases, executor, progress)
+    chunks = point_chunks(cases)
+    size = len(controllers)  # every chunk: the controllers at one point
+    tick = None if progress is None else (lambda n: progress(n * size))
+    rows = [row for chunk in run_items(sweep_point_rows, chunks, executor, tick, chunksize=1)
+            for row in chunk]
     spec = load_plant_spec(plant)
     meta = {"plant": spec.name, "plant_file": spec.path, "plant_file_sha256": spec.file_hash,
             "manoeuvre": manoeuvre, "controllers": list(controllers), "gears": list(gears),
@@ -141,7 +166,8 @@ def sweep(plant: str, controllers: Sequence[str], gears: Sequence[int], rpms: Se
 
 
 def run_items(function: Callable, items: Sequence, executor: str = "local",
-              progress: Callable[[int], None] | None = None, workers: int | None = None) -> list:
+              progress: Callable[[int], None] | None = None, workers: int | None = None,
+              chunksize: int | None = None) -> list:
     """``[function(item) for item in items]`` on one of :data:`EXECUTORS`, in item order.
 
     The executors of :func:`sweep`, for any study whose unit of work is a module-level function
@@ -159,6 +185,11 @@ def run_items(function: Callable, items: Sequence, executor: str = "local",
     workers : int, optional
         Local processes (``local``) or workers of the local Dask cluster (``dask`` without an
         address); default the number of cores (at most 2 for Dask).
+    chunksize : int, optional
+        Items per task sent to a local process; default a quarter of an even share
+        (``len(items) // (4 * workers)``, at least 1). Items that are chunks of work already
+        (the sweep's operating points) go one per task, so that the two workers stay busy to
+        the end.
     """
     kind, _, address = executor.partition(":")
     if kind not in EXECUTORS:
@@ -169,7 +200,7 @@ def run_items(function: Callable, items: Sequence, executor: str = "local",
     if kind == "serial":
         return _run_serial(function, items, tick)
     if kind == "local":
-        return _run_local(function, items, tick, workers)
+        return _run_local(function, items, tick, workers, chunksize)
     return _run_dask(function, items, address or None, tick, workers)
 
 
@@ -181,15 +212,18 @@ def _run_serial(function, items, tick):
     return rows
 
 
-def _run_local(function, items, tick, workers=None):
+def _run_local(function, items, tick, workers=None, chunksize=None):
     from throttlectl.studies.workers import run_local
 
     workers = min(len(items), workers or os.cpu_count() or 1)
     if workers <= 1:
         return _run_serial(function, items, tick)
     # Workers die with this process and are terminated, not waited for, on an interrupt.
-    return run_local(function, items, tick, workers,
-                     chunksize=max(1, len(items) // (4 * workers)))
+    if chunksize is None:
+        chunksize = max(1, len(items) // (4 * workers))
+    elif chunksize < 1:
+        raise SimulationError(f"chunksize must be >= 1, found {chunksize}")
+    return run_local(function, items, tick, workers, chunksize=chunksize)
 
 
 #: How long a Dask cluster may have no worker at all before the sweep gives up [s].
