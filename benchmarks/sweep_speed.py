@@ -9,8 +9,8 @@ Run on demand (not part of the test suite):
     python benchmarks/sweep_speed.py [--repeat 2] [--executors serial,local] [--profile]
 
 Each run is a fresh interpreter (imports, process pool or Dask cluster, designs, runs, scores)
-calling :func:`throttlectl.studies.sweep.sweep` with gears 1-5, engine speeds 1000-4850 rpm (12)
-and the strategies none, notch_auto, zv_auto, active_damping, lqg, mpc on ``genta_ex31_1_si``,
+calling :func:`throttlectl.studies.sweep.sweep` with gears 1-5, engine speeds 1000-3750 rpm (12; in
+5th gear above ~3800 rpm the cruise torque nears the engine's maximum) and the strategies none, notch_auto, zv_auto, active_damping, lqg, mpc on ``genta_ex31_1_si``,
 manoeuvre ``tip_in_tip_out``. The executors are interleaved (serial, local, serial, local, ...)
 so that each ratio compares runs made side by side on a shared machine. Prints one JSON line:
 per executor every wall time of the sweep call [s], of the whole process [s], its CPU time with
@@ -34,7 +34,7 @@ import time
 PLANT = "genta_ex31_1_si"
 CONTROLLERS = ("none", "notch_auto", "zv_auto", "active_damping", "lqg", "mpc")
 GEARS = (1, 2, 3, 4, 5)
-RPMS = tuple(float(n) for n in range(1000, 4851, 350))
+RPMS = tuple(float(n) for n in range(1000, 3751, 250))
 
 
 def _children_cpu_s() -> float:
