@@ -186,7 +186,17 @@ def counted(monkeypatch):
         calls.append(case)
         return real(case)
 
+    real_many = pipeline.run_cases
+
+    def counting_many(cases):  # several cases: each through run_case, or stepped together
+        cases, before = list(cases), len(calls)
+        results = real_many(cases)
+        if len(calls) == before:  # a batch (sim.batch): its cases count as run
+            calls.extend(cases)
+        return results
+
     monkeypatch.setattr(pipeline, "run_case", counting)
+    monkeypatch.setattr(pipeline, "run_cases", counting_many)
     return calls
 
 

@@ -184,6 +184,39 @@ def simulate(plant, strategy=None, manoeuvre: str | Manoeuvre = "ex31_1",
         return _simulate(plant, strategy, manoeuvre, settings)
 
 
+def run_grid(settings: SimulationSettings, strategy, manoeuvre: Manoeuvre
+             ) -> tuple[float, float, int, int]:
+    """The time grid of a run: output step ``dt`` [s], ECU period ``ts`` [s], output steps per
+    ECU period and ECU periods, checked (``ts`` a whole multiple of ``dt``, a duration > 0)."""
+    dt = settings.output_step_s
+    ts = getattr(strategy, "sample_time_s", DEFAULT_ECU_STEP_S)
+    name = getattr(strategy, "name", type(strategy).__name__)
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise SimulationError(f"output step must be > 0, found {dt!r}")
+    if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
+        raise SimulationError(f"strategy {name!r}: sample time must be > 0, found {ts!r}")
+    ratio = ts / dt
+    substeps = int(round(ratio))
+    if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
+        raise SimulationError(f"strategy {name!r}: ECU sample time {ts:g} s is not a "
+                              f"whole multiple of the output step {dt:g} s")
+    n_ecu = int(math.ceil(manoeuvre.duration_s / ts - 1e-9))
+    if n_ecu < 1:
+        raise SimulationError(f"manoeuvre {manoeuvre.name!r}: duration must be > 0")
+    return dt, ts, substeps, n_ecu
+
+
+def initial_engine_speed(plant, settings: SimulationSettings) -> float:
+    """The run's initial engine speed [rad/s]: the settings', else the plant's operating point."""
+    rpm0 = settings.engine_speed_rpm
+    if rpm0 is None:
+        omega0 = getattr(plant, "engine_speed_radps", None)
+        if omega0 is None:
+            raise SimulationError("the plant has no operating engine speed; give engine_speed_rpm")
+        return omega0
+    return rpm0 * math.pi / 30
+
+
 def _simulate(plant, strategy, manoeuvre, settings):
     from throttlectl.evaluation.result import SimulationResult
 
@@ -194,28 +227,8 @@ def _simulate(plant, strategy, manoeuvre, settings):
     linear = getattr(sim_plant, "plant", plant)
     limits = torque_limits(linear)
 
-    dt = settings.output_step_s
-    ts = getattr(strategy, "sample_time_s", DEFAULT_ECU_STEP_S)
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise SimulationError(f"output step must be > 0, found {dt!r}")
-    if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
-        raise SimulationError(f"strategy {strategy.name!r}: sample time must be > 0, found {ts!r}")
-    ratio = ts / dt
-    substeps = int(round(ratio))
-    if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
-        raise SimulationError(f"strategy {strategy.name!r}: ECU sample time {ts:g} s is not a "
-                              f"whole multiple of the output step {dt:g} s")
-    n_ecu = int(math.ceil(manoeuvre.duration_s / ts - 1e-9))
-    if n_ecu < 1:
-        raise SimulationError(f"manoeuvre {manoeuvre.name!r}: duration must be > 0")
-
-    rpm0 = settings.engine_speed_rpm
-    if rpm0 is None:
-        omega0 = getattr(linear, "engine_speed_radps", None)
-        if omega0 is None:
-            raise SimulationError("the plant has no operating engine speed; give engine_speed_rpm")
-    else:
-        omega0 = rpm0 * math.pi / 30
+    dt, ts, substeps, n_ecu = run_grid(settings, strategy, manoeuvre)
+    omega0 = initial_engine_speed(linear, settings)
     sim_plant.prepare(dt, substeps)
     x0, torque0 = sim_plant.steady_state(omega0)
     cruise = limits.pedal_for(torque0)

@@ -167,13 +167,54 @@ def run_case(case: Case | PreparedCase) -> CaseResult:
 
 
 def _run_case(case: Case | PreparedCase) -> CaseResult:
-    from throttlectl.evaluation.scores import Scores, score
     from throttlectl.sim.loop import simulate
 
     prepared = case if isinstance(case, PreparedCase) else _prepare(case)
     settings = case_settings(prepared.case)
     result = simulate(prepared.point.simulated, prepared.strategy, prepared.case.manoeuvre,
                       settings)
+    return _scored(prepared, settings, result)
+
+
+def run_cases(cases) -> list[CaseResult]:
+    """Run several cases, in order: :func:`run_case` of each, or one batch.
+
+    When every case simulates the same linear plant (one operating point of one file) with the
+    same manoeuvre and settings, and every strategy is feedforward (the pass-through, a filter or
+    a shaper: :func:`throttlectl.sim.batch.batchable`), the runs are stepped together by
+    :func:`throttlectl.sim.batch.simulate_batch` (the plant states of all cases in one matrix
+    product per ECU period) and each is scored as :func:`run_case` scores it; the results equal
+    the one-case path to rounding (~1e-12 relative). Otherwise each case runs alone, and the
+    results are :func:`run_case`'s bit for bit.
+    """
+    from throttlectl.sim.batch import batchable, simulate_batch
+    from throttlectl.sim.loop import single_threaded_blas
+
+    cases = list(cases)
+    with single_threaded_blas():
+        prepared = [c if isinstance(c, PreparedCase) else _prepare(c) for c in cases]
+        if len(prepared) < 2 or not _one_batch(prepared, batchable):
+            return [run_case(p) for p in prepared]
+        first = prepared[0]
+        settings = case_settings(first.case)
+        results = simulate_batch(first.point.simulated, [p.strategy for p in prepared],
+                                 first.case.manoeuvre, settings)
+        return [_scored(p, settings, r) for p, r in zip(prepared, results)]
+
+
+def _one_batch(prepared, batchable) -> bool:
+    first = prepared[0]
+    plant, manoeuvre = first.point.simulated, first.case.manoeuvre
+    settings = case_settings(first.case)
+    return all(p.point.simulated is plant and p.case.manoeuvre == manoeuvre
+               and case_settings(p.case) == settings and batchable(plant, p.strategy)
+               for p in prepared)
+
+
+def _scored(prepared: PreparedCase, settings, result) -> CaseResult:
+    """The case result of a run: scores, health (module docstring of :func:`run_case`)."""
+    from throttlectl.evaluation.scores import Scores, score
+
     scores = (score(result, getattr(settings, "seat", None)) if getattr(settings, "score", True)
               else Scores())
     health = run_health_of(result, scores, prepared.case.manoeuvre, prepared.point)

@@ -33,7 +33,10 @@ def sweep_row(case: Case) -> dict:
     mode it was designed on, every score, ``health`` (``"ok"`` or why the run is unhealthy, one
     line), ``torque_path_mismatch``, then the strategy's diagnostics (module-level so that
     workers can pickle it)."""
-    res = pipeline.run_case(case)
+    return _row(case, pipeline.run_case(case))
+
+
+def _row(case: Case, res) -> dict:
     design = res.design
     row = {"gear": case.gear, "engine_speed_rpm": case.engine_speed_rpm, "controller": res.name,
            "healthy": res.healthy,
@@ -52,10 +55,13 @@ def sweep_point_rows(cases: Sequence[Case]) -> list[dict]:
     A task per operating point, not per case: the plant built at the point, its discretisation
     (ZOH maps) and its first mode are built once in the worker (the plant memo of
     :mod:`throttlectl.studies.pipeline`) and shared by every strategy of the point, and a
-    worker receives one message per point. Each row is :func:`sweep_row` of its case, so the
-    rows equal the one-case path bit for bit.
+    worker receives one message per point. The cases run through
+    :func:`~throttlectl.studies.pipeline.run_cases`: stepped together when every strategy of
+    the point is feedforward (rows equal to :func:`sweep_row`'s to rounding, ~1e-12), else one
+    by one (rows equal to :func:`sweep_row`'s bit for bit).
     """
-    return [sweep_row(case) for case in cases]
+    cases = list(cases)
+    return [_row(c, res) for c, res in zip(cases, pipeline.run_cases(cases))]
 
 
 def point_chunks(cases: Sequence[Case]) -> list[tuple[Case, ...]]:
