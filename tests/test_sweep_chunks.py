@@ -75,3 +75,16 @@ def test_a_case_runs_with_blas_on_one_thread(monkeypatch):
     monkeypatch.setattr(pipeline, "design_strategy", spy)
     pipeline.run_case(Case("genta_ex31_1", strategy="notch_auto", manoeuvre="tip_in_tip_out"))
     assert seen == [{1}]
+
+
+def test_a_sweep_on_an_existing_dask_cluster_equals_serial():
+    distributed = pytest.importorskip("dask.distributed")
+    args = ("genta_ex31_1_si", ["none", "zv_auto", "lqg"], [2, 3], [1500.0])
+    serial = sweep(*args, executor="serial")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        seen = []
+        dask = sweep(*args, executor=f"dask:{cluster.scheduler_address}", progress=seen.append)
+    assert exact(dask.rows) == exact(serial.rows)
+    assert sum(seen) == 6 and set(seen) == {3}  # one task per operating point
+    assert dask.metadata["executor"] == "dask"
