@@ -12,7 +12,8 @@
 
 :func:`prepare` does everything before the run (a study prepares all its cases first, so that a
 bad controller name fails before any work is done); :func:`run_case` runs a case or a prepared
-one.
+one; :func:`run_cases` runs several, stepped together when they are feedforward cases of one
+linear plant (:mod:`throttlectl.sim.batch`).
 
 Built plants are memoised here, and only here, so that a sweep, a tuner or a comparison running
 many cases at one operating point builds it once: a plant file is keyed by its path and SHA-256
