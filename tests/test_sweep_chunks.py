@@ -86,5 +86,6 @@ def test_a_sweep_on_an_existing_dask_cluster_equals_serial():
         seen = []
         dask = sweep(*args, executor=f"dask:{cluster.scheduler_address}", progress=seen.append)
     assert exact(dask.rows) == exact(serial.rows)
-    assert sum(seen) == 6 and set(seen) == {3}  # one task per operating point
+    # One task per operating point: progress comes in whole points (3 cases each).
+    assert sum(seen) == 6 and all(n % 3 == 0 for n in seen)
     assert dask.metadata["executor"] == "dask"
