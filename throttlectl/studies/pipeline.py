@@ -12,7 +12,8 @@
 
 :func:`prepare` does everything before the run (a study prepares all its cases first, so that a
 bad controller name fails before any work is done); :func:`run_case` runs a case or a prepared
-one.
+one; :func:`run_cases` runs several, stepped together when they are feedforward cases of one
+linear plant (:mod:`throttlectl.sim.batch`).
 
 Built plants are memoised here, and only here, so that a sweep, a tuner or a comparison running
 many cases at one operating point builds it once: a plant file is keyed by its path and SHA-256
@@ -115,7 +116,20 @@ def plant_spec(plant):
 
 
 def prepare(case: Case) -> PreparedCase:
-    """Build the case's plants and design its strategy (everything before the run)."""
+    """Build the case's plants and design its strategy (everything before the run).
+
+    Designs run with BLAS on one thread (:func:`throttlectl.sim.loop.single_threaded_blas`), as
+    the run does: their matrices are small (a 14-state plant, a 30-step QP), and on the shared
+    2-core machine a threaded BLAS made a sweep's designs, runs and scores 2.6 times slower
+    (36 cases: 12.4 s against 4.8 s).
+    """
+    from throttlectl.sim.loop import single_threaded_blas
+
+    with single_threaded_blas():
+        return _prepare(case)
+
+
+def _prepare(case: Case) -> PreparedCase:
     if not isinstance(case, Case):
         raise SimulationError(f"expected a Case, got {type(case).__name__}")
     point = plant_point(case.plant, case.gear, case.engine_speed_rpm, case.linear)
@@ -147,13 +161,61 @@ def run_case(case: Case | PreparedCase) -> CaseResult:
     that crossing is not a response time; the other scores stay, so that tables still show how
     bad the run is. ``Scores.responses`` (each event's crossing) are kept as measured.
     """
-    from throttlectl.evaluation.scores import Scores, score
+    from throttlectl.sim.loop import single_threaded_blas
+
+    with single_threaded_blas():  # designs, run and scores: see prepare
+        return _run_case(case)
+
+
+def _run_case(case: Case | PreparedCase) -> CaseResult:
     from throttlectl.sim.loop import simulate
 
-    prepared = case if isinstance(case, PreparedCase) else prepare(case)
+    prepared = case if isinstance(case, PreparedCase) else _prepare(case)
     settings = case_settings(prepared.case)
     result = simulate(prepared.point.simulated, prepared.strategy, prepared.case.manoeuvre,
                       settings)
+    return _scored(prepared, settings, result)
+
+
+def run_cases(cases) -> list[CaseResult]:
+    """Run several cases, in order: :func:`run_case` of each, or one batch.
+
+    When every case simulates the same linear plant (one operating point of one file) with the
+    same manoeuvre and settings, and every strategy is feedforward (the pass-through, a filter or
+    a shaper: :func:`throttlectl.sim.batch.batchable`), the runs are stepped together by
+    :func:`throttlectl.sim.batch.simulate_batch` (the plant states of all cases in one matrix
+    product per ECU period) and each is scored as :func:`run_case` scores it; the results equal
+    the one-case path to rounding (~1e-12 relative). Otherwise each case runs alone, and the
+    results are :func:`run_case`'s bit for bit.
+    """
+    from throttlectl.sim.batch import batchable, simulate_batch
+    from throttlectl.sim.loop import single_threaded_blas
+
+    cases = list(cases)
+    with single_threaded_blas():
+        prepared = [c if isinstance(c, PreparedCase) else _prepare(c) for c in cases]
+        if len(prepared) < 2 or not _one_batch(prepared, batchable):
+            return [run_case(p) for p in prepared]
+        first = prepared[0]
+        settings = case_settings(first.case)
+        results = simulate_batch(first.point.simulated, [p.strategy for p in prepared],
+                                 first.case.manoeuvre, settings)
+        return [_scored(p, settings, r) for p, r in zip(prepared, results)]
+
+
+def _one_batch(prepared, batchable) -> bool:
+    first = prepared[0]
+    plant, manoeuvre = first.point.simulated, first.case.manoeuvre
+    settings = case_settings(first.case)
+    return all(p.point.simulated is plant and p.case.manoeuvre == manoeuvre
+               and case_settings(p.case) == settings and batchable(plant, p.strategy)
+               for p in prepared)
+
+
+def _scored(prepared: PreparedCase, settings, result) -> CaseResult:
+    """The case result of a run: scores, health (module docstring of :func:`run_case`)."""
+    from throttlectl.evaluation.scores import Scores, score
+
     scores = (score(result, getattr(settings, "seat", None)) if getattr(settings, "score", True)
               else Scores())
     health = run_health_of(result, scores, prepared.case.manoeuvre, prepared.point)
