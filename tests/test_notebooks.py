@@ -27,6 +27,9 @@ def test_notebook_is_stored_without_outputs(path):
             assert cell["outputs"] == [] and cell["execution_count"] is None
 
 
+MIN_IMAGES = {"02_feedforward_design": 2, "05_measured_data": 3}
+
+
 @pytest.mark.parametrize("path", notebook_paths(), ids=lambda p: p.stem)
 def test_notebook_executes(path):
     pytest.importorskip("nbclient")
@@ -34,7 +37,7 @@ def test_notebook_executes(path):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors
-    if path.stem == "05_measured_data":  # its figures are shown inline, as PNG outputs
-        images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-                  if "image/png" in o.get("data", {})]
-        assert len(images) >= 3
+    # Figures are shown inline, as PNG outputs (no notebook forces a non-displaying backend).
+    images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+              if "image/png" in o.get("data", {})]
+    assert len(images) >= MIN_IMAGES.get(path.stem, 1), path.stem
