@@ -41,3 +41,10 @@ def test_notebook_executes(path):
     images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if "image/png" in o.get("data", {})]
     assert len(images) >= MIN_IMAGES.get(path.stem, 1), path.stem
+
+
+def test_executing_a_notebook_writes_nothing_to_stderr(capfd):
+    # The kernel's log (IPKernelApp's TCP warning) used to leak into the CLI's output.
+    pytest.importorskip("nbclient")
+    execute_notebook(notebook_paths()[0], timeout_s=NOTEBOOK_TIMEOUT_S)
+    assert "IPKernelApp" not in capfd.readouterr().err

@@ -5,6 +5,7 @@ Needs the optional extra ``throttlectl[notebooks]``.
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 from throttlectl.io.bundled import bundled_dir
@@ -29,7 +30,9 @@ def execute_notebook(path: Path, timeout_s: float = NOTEBOOK_TIMEOUT_S):
     nb = nbformat.read(path, as_version=4)
     client = nbclient.NotebookClient(nb, timeout=timeout_s, kernel_name="python3",
                                      resources={"metadata": {"path": str(path.parent)}})
-    client.execute()
+    # The kernel's own log (e.g. IPKernelApp's warning about its TCP transport) is not the
+    # notebook's output and must not leak into the CLI's; cell errors come through the protocol.
+    client.execute(stderr=subprocess.DEVNULL)
     return nb
 
 
