@@ -193,10 +193,14 @@ def add_schedule_arguments(p: argparse.ArgumentParser) -> None:
                         "valid from any start speed)")
     add_torque_path_argument(p)
     _comfort_argument(p)
-    p.add_argument("-o", "--out", help="folder for schedule.json, first_mode_map.csv/png and "
-                                 "fixed_vs_scheduled.json/csv/png")
+    p.add_argument("-o", "--out", help="folder for schedule.json, first_mode_map.csv/png, "
+                                 "fixed_vs_scheduled.json/csv/png and with --export "
+                                 "<family>_schedule.dcm")
     p.add_argument("--json", action="store_true",
                    help="print the schedule (and the comparison) as JSON")
+    p.add_argument("--export", action="store_true",
+                   help="also write the scheduled parameters as gear x engine-speed calibration "
+                        "maps, <family>_schedule.dcm (DCM format), into --out")
 
 
 def run_schedule(args):
@@ -205,6 +209,8 @@ def run_schedule(args):
     from throttlectl.studies.fixed_vs_scheduled import default_manoeuvre, fixed_vs_scheduled
     from throttlectl.studies.scheduling import save_schedule, schedule
 
+    if args.export and not args.out:
+        raise SimulationError("--export writes files: give the folder with --out DIR")
     spec = load_plant_spec(args.plant)
     gears = _split(args.gears, "--gears", int) if args.gears is not None else None
     rpms = _split(args.rpm, "--rpm", float)
@@ -220,7 +226,7 @@ def run_schedule(args):
     if args.no_compare:
         sched = schedule(spec, args.family, gears, rpms, options)
         if args.out:
-            save_schedule(sched, args.out)
+            save_schedule(sched, args.out, export=args.export)
         if args.json:
             return sched.to_json()
         return "\n".join([sched.table(), "", sched.modes.table()]
@@ -234,7 +240,7 @@ def run_schedule(args):
                                     settings=_settings(args), comfort=args.comfort,
                                     options=options)
     if args.out:
-        comparison.save(args.out)
+        comparison.save(args.out, export=args.export)
     if args.json:
         return comparison.to_json()
     lines = [comparison.schedule.table(), "", comparison.table(), "",

@@ -161,10 +161,13 @@ def schedule(spec, family: str, gears: Iterable[int] | None = None,
 
 
 def save_schedule(sched: Schedule, out_dir: str | Path,
-                  comparison=None) -> Path:
+                  comparison=None, *, export: bool = False) -> Path:
     """Write the schedule (and optionally a
-    :class:`~throttlectl.studies.fixed_vs_scheduled.FixedVsScheduled` comparison) atomically."""
+    :class:`~throttlectl.studies.fixed_vs_scheduled.FixedVsScheduled` comparison) atomically;
+    ``export``: also the calibration maps, ``<family>_schedule.dcm``
+    (:mod:`throttlectl.strategies.calibration_maps`)."""
     from throttlectl.io.atomic import atomic_directory
+    from throttlectl.strategies.calibration_maps import write_schedule_dcm
 
     with atomic_directory(out_dir) as tmp:
         (tmp / "schedule.json").write_text(json.dumps(sched.to_json(), indent=2,
@@ -176,6 +179,8 @@ def save_schedule(sched: Schedule, out_dir: str | Path,
                 comparison.to_json(), indent=2, allow_nan=False) + "\n")
             (tmp / "fixed_vs_scheduled.csv").write_text(comparison.to_csv())
             comparison.plot(tmp / "fixed_vs_scheduled.png")
+        if export:
+            write_schedule_dcm(sched, tmp)
     return Path(out_dir)
 
 
