@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import stat
+import subprocess
 
 import pytest
 
@@ -150,3 +152,60 @@ def test_malformed_map_names_the_file_and_line():
         read_dcm(text, "f.dcm")
     with pytest.raises(ValueError, match="strictly increasing"):
         DcmMap("m", "", (2.0, 1.0), (1.0,), ((1.0, 2.0),))
+
+
+GCC = shutil.which("gcc")
+
+DRIVER_C = r"""
+#include <stdio.h>
+#include "{p}.h"
+int main(void)
+{{
+    int gear;
+    double rpm;
+    {p}_params q;
+    while (scanf("%d %lf", &gear, &rpm) == 2) {{
+        int rc = {p}_lookup(gear, rpm, &q);
+        if (rc != 0) {{ printf("%d\n", rc); continue; }}
+        printf("0 %.17g %.17g %.17g\n", q.frequency_hz, q.damping_ratio, q.pole_damping);
+    }}
+    return 0;
+}}
+"""
+
+
+@pytest.mark.skipif(GCC is None, reason="gcc not found on PATH: cannot compile the C export")
+def test_c_lookup_tables_match_the_python_schedule(tmp_path, capsys):
+    """The exported C tables, compiled with gcc, give Schedule.controller_at to 1e-9 on the grid,
+    between its speeds and outside them (held), and refuse an unscheduled gear."""
+    out = tmp_path / "sched"
+    assert main(["schedule", PLANT, "--family", "notch", "--gears", "1,3", "--rpm",
+                 "3500,1500,2500", "--no-compare", "--export", "--out", str(out)]) == 0
+    capsys.readouterr()
+    p = "notch_schedule"
+    for ext in (".h", ".c"):
+        assert stat.S_IMODE((out / f"{p}{ext}").stat().st_mode) == 0o644
+    (tmp_path / "main.c").write_text(DRIVER_C.format(p=p))
+    exe = tmp_path / "lookup"
+    subprocess.run([GCC, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2",
+                    "-I", str(out), "-o", str(exe), str(tmp_path / "main.c"),
+                    str(out / f"{p}.c"), "-lm"], check=True, capture_output=True, text=True)
+    queries = [(g, n) for g in (1, 3) for n in (900.0, 1500.0, 1800.5, 2500.0, 3000.0,
+                                                 3499.9, 3500.0, 6000.0)]
+    text = "\n".join(f"{g} {n!r}" for g, n in queries + [(2, 1500.0)])
+    lines = subprocess.run([str(exe)], input=text, check=True, capture_output=True,
+                           text=True).stdout.splitlines()
+    assert len(lines) == len(queries) + 1 and lines[-1] == "-1"
+    sched = scheduling.schedule(load_plant_spec(PLANT), "notch", (1, 3),
+                                (3500.0, 1500.0, 2500.0))
+    for (g, n), line in zip(queries, lines):
+        rc, *got = line.split()
+        want = sched.controller_at(g, n)["parameters"]
+        assert rc == "0"
+        assert [float(v) for v in got] == pytest.approx(
+            [want["frequency_hz"], want["damping_ratio"], want["pole_damping"]],
+            abs=TOL, rel=0), (g, n)
+    # on the grid, the design itself
+    grid = dict(zip(queries, lines))
+    assert float(grid[(3, 2500.0)].split()[1]) == pytest.approx(
+        sched.controller(3, 2500.0)["parameters"]["frequency_hz"], abs=TOL, rel=0)

@@ -195,12 +195,13 @@ def add_schedule_arguments(p: argparse.ArgumentParser) -> None:
     _comfort_argument(p)
     p.add_argument("-o", "--out", help="folder for schedule.json, first_mode_map.csv/png, "
                                  "fixed_vs_scheduled.json/csv/png and with --export "
-                                 "<family>_schedule.dcm")
+                                 "<family>_schedule.dcm/.h/.c")
     p.add_argument("--json", action="store_true",
                    help="print the schedule (and the comparison) as JSON")
     p.add_argument("--export", action="store_true",
                    help="also write the scheduled parameters as gear x engine-speed calibration "
-                        "maps, <family>_schedule.dcm (DCM format), into --out")
+                        "maps, <family>_schedule.dcm (DCM format) and <family>_schedule.h/.c "
+                        "(C look-up tables), into --out")
 
 
 def run_schedule(args):

@@ -165,8 +165,10 @@ def save_schedule(sched: Schedule, out_dir: str | Path,
     """Write the schedule (and optionally a
     :class:`~throttlectl.studies.fixed_vs_scheduled.FixedVsScheduled` comparison) atomically;
     ``export``: also the calibration maps, ``<family>_schedule.dcm``
-    (:mod:`throttlectl.strategies.calibration_maps`)."""
+    (:mod:`throttlectl.strategies.calibration_maps`), and their C look-up tables,
+    ``<family>_schedule.h``/``.c`` (:mod:`throttlectl.strategies.calibration_c`)."""
     from throttlectl.io.atomic import atomic_directory
+    from throttlectl.strategies.calibration_c import write_schedule_c
     from throttlectl.strategies.calibration_maps import write_schedule_dcm
 
     with atomic_directory(out_dir) as tmp:
@@ -181,6 +183,7 @@ def save_schedule(sched: Schedule, out_dir: str | Path,
             comparison.plot(tmp / "fixed_vs_scheduled.png")
         if export:
             write_schedule_dcm(sched, tmp)
+            write_schedule_c(sched, tmp)
     return Path(out_dir)
 
 
