@@ -31,8 +31,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from throttlectl.errors import ControllerFileError, ThrottlectlError, unknown_key_reason
+from throttlectl.errors import ControllerFileError, ThrottlectlError
 from throttlectl.plant.torque_path import FastPath, TorquePath
+from throttlectl.strategies.parameters import check_keys, number
 from throttlectl.strategies.ranges import in_range, range_reason
 
 TABLE = "design_torque_path"
@@ -45,27 +46,14 @@ MODEL_BASED = ("active_damping", "lqg", "mpc")
 def _check(table: Mapping[str, Any], allowed, source: str, prefix: str) -> None:
     if not isinstance(table, Mapping):
         raise ControllerFileError(source, prefix, "expected a table")
-    for key in table:
-        if key not in allowed:
-            raise ControllerFileError(source, f"{prefix}.{key}", unknown_key_reason(key, allowed))
+    check_keys(table, allowed, source, prefix)
 
 
 def _value(table, key, source, prefix, default=None, *, allow_inf=False,
            plausible: str | None = None) -> float:
     """A finite number (or ``"inf"`` if ``allow_inf``) within ``RANGES[plausible]``."""
-    field = f"{prefix}.{key}"
-    if key not in table:
-        if default is None:
-            raise ControllerFileError(source, field, "missing value")
-        return default
-    value = table[key]
-    if allow_inf and value == "inf":
-        return math.inf
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ControllerFileError(source, field, f"expected a finite number, got {value!r}")
-    if plausible is not None and not in_range(value, plausible):
-        raise ControllerFileError(source, field, range_reason(value, plausible))
-    return float(value)
+    return number(table, key, source, default, positive=False, plausible=plausible,
+                  allow_inf=allow_inf, prefix=prefix)
 
 
 def _non_negative(table, key, source, prefix, default=None, plausible: str | None = None) -> float:

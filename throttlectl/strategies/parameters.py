@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from typing import Any
 
 from throttlectl.errors import DESIGN_SOURCE, ControllerFileError, unknown_key_reason
-from throttlectl.strategies import design_path
 from throttlectl.strategies.filters.checks import DEFAULT_SAMPLE_TIME_S
 from throttlectl.strategies.ranges import in_range, range_reason
 
@@ -53,6 +52,8 @@ class DesignContext:
                                                       "(load_controller(..., plant=plant))")
         if self.design_torque_path is None:
             return self.plant.torque_path
+        from throttlectl.strategies import design_path  # it reads its numbers with number()
+
         return design_path.parse_design_torque_path(self.design_torque_path, self.plant, source)
 
 
@@ -67,19 +68,22 @@ def check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], source: str,
 
 def number(params: Mapping[str, Any], key: str, source: str, default: float | None = None,
            *, positive: bool = True, plausible: str | None = None,
-           allow_inf: bool = False) -> float:
+           allow_inf: bool = False, prefix: str = "parameters") -> float:
     """A finite float parameter (``> 0`` if ``positive``); missing -> ``default`` or error.
 
     ``plausible`` names the entry of :data:`throttlectl.strategies.ranges.RANGES` the value must
     lie in (the default is not checked: it is the package's own); ``allow_inf`` accepts ``inf``
-    (no limit) as well.
+    or ``"inf"`` (no limit) as well. ``prefix``: the table the key is in, for the error's field.
     """
-    field = f"parameters.{key}"
+    field = f"{prefix}.{key}"
     if key not in params:
         if default is None:
-            raise ControllerFileError(source, field, "missing parameter")
+            what = "parameter" if prefix == "parameters" else "value"
+            raise ControllerFileError(source, field, f"missing {what}")
         return default
     value = params[key]
+    if allow_inf and value == "inf":
+        return math.inf
     if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
         raise ControllerFileError(source, field, f"expected a number, got {value!r}")
     if positive and not value > 0.0:
