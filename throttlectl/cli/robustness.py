@@ -8,6 +8,7 @@ from throttlectl.cli.commands import DEFAULT_PLANT
 
 
 def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
+    from throttlectl.studies.families import DEFAULT_COMFORT
     from throttlectl.studies.robustness import DEFAULT_MANOEUVRE, DEFAULT_VARY
 
     p.add_argument("plant", nargs="?", default=DEFAULT_PLANT,
@@ -25,7 +26,7 @@ def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--manoeuvre", default=DEFAULT_MANOEUVRE,
                    help=f"manoeuvre of every run (default: {DEFAULT_MANOEUVRE})")
     p.add_argument("--comfort", default=None,
-                   help="score the sensitivity ranking is made for (default p2p_seat_accel_mps2)")
+                   help=f"score the sensitivity ranking is made for (default: {DEFAULT_COMFORT})")
     p.add_argument("--linear", action="store_true",
                    help="simulate the linear plant even if the file has [nonlinear]")
     p.add_argument("--executor", default="local", help="serial, local (default) or dask[:ADDRESS]")
