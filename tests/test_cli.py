@@ -139,3 +139,15 @@ def test_tex_markup_in_names_reaches_no_parser(capsys, tmp_path):
     assert main(["sweep", str(plant), "--controllers", str(controller), "--gears", "2",
                  "--rpm", "1500", "--out", str(tmp_path / "w")]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_every_command_prints_its_help(capsys):
+    # `robustness --help` crashed on the unescaped % of its default ranges (argparse formats
+    # help strings with %).
+    from throttlectl.cli.main import _commands, main
+
+    for name in _commands():
+        with pytest.raises(SystemExit) as stop:
+            main([name, "--help"])
+        assert stop.value.code == 0, name
+        assert "usage:" in capsys.readouterr().out, name

@@ -18,7 +18,7 @@ def add_robustness_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vary", action="append", metavar="NAME=LO:HI",
                    help="a plant-file parameter and its range, absolute (vehicle.mass_kg=950:1400) "
                         "or relative to the file's value (clutch.stiffness_Nm_per_rad=-30%%:+30%%); "
-                        "repeat for more. Default: " + " ".join(DEFAULT_VARY))
+                        "repeat for more. Default: " + " ".join(DEFAULT_VARY).replace("%", "%%"))
     p.add_argument("--samples", type=int, default=64,
                    help="Latin-hypercube samples (default 64), or the grid's budget with --grid")
     p.add_argument("--grid", action="store_true", help="a full grid instead of a Latin hypercube")
