@@ -1,0 +1,110 @@
+"""Assemble one exported feedback strategy: its header (API and design record) and its source.
+
+The C API of every exported strategy, identifiers ``P_*`` for the prefix ``P``::
+
+    P_real                    double, or float when THROTTLECTL_FLOAT32 is defined
+    P_state                   all run-time state (static memory: the caller owns it)
+    int P_reset(P_state *s, P_real demand_Nm, P_real engine_speed_radps,
+                P_real wheel_speed_radps);
+    int P_step(P_state *s, P_real demand_Nm, P_real engine_speed_radps,
+               P_real wheel_speed_radps, P_real requests_Nm[P_N_REQUESTS]);
+
+Inputs: the driver's torque demand [N m] and the measured engine and (mean driven) wheel speeds,
+both reduced to the engine shaft [rad/s], once per ECU period ``P_SAMPLE_TIME_S`` [s]. Output: the
+requests [N m], ``P_N_REQUESTS`` of them: the air request, and with the fast path modelled the
+total request (the strategy's :class:`~throttlectl.plant.torque_path.TorqueRequest`). Both
+functions return ``P_OK`` (0), or ``P_ERR_MEASUREMENT`` for a non-finite speed (state and requests
+untouched; the Python strategy raises a SimulationError there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from throttlectl.strategies.embedded.cwriter import banner, c_number, math_helpers, real_typedef
+from throttlectl.strategies.embedded.linear_c import ERR_MEASUREMENT
+
+ARGS = "P_real demand_Nm, P_real engine_speed_radps, P_real wheel_speed_radps"
+
+
+def design_info(strategy, design: Mapping[str, Any] | None, precision: str,
+                extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The header's design record: units, sample time, torque path, plant and its file hash,
+    throttlectl version (and ``extra``, e.g. the solver's settings)."""
+    from throttlectl import __version__
+
+    design = dict(design or {})
+    path = getattr(strategy, "design_torque_path", None)
+    info = {
+        "strategy": strategy.name,
+        "throttlectl version": __version__,
+        "plant": design.get("plant", ""),
+        "plant file sha256": design.get("plant_file_sha256", ""),
+        "operating point": {"gear": design.get("gear"),
+                            "engine_speed_rpm": design.get("engine_speed_rpm")},
+        "sample time": f"{strategy.sample_time_s!r} s (call the step once per ECU period)",
+        "inputs": "torque demand [N m]; engine speed and mean driven wheel speed, both reduced "
+                  "to the engine shaft [rad/s]",
+        "outputs": ("air request, total request [N m] (fast path modelled: the engine delivers "
+                    "the total after the fast path's delay, the air request drives the air "
+                    "path)" if getattr(strategy, "uses_fast_path", False)
+                    else "engine torque request [N m]"),
+        "torque path assumed": ("ideal (the request is the torque)" if path is None else
+                                f"{path.describe()}; {_path_dict(path)}"),
+        "precision": f"{precision} (define THROTTLECTL_FLOAT32 for float)",
+        "memory": "static only (no malloc); all run-time state in the state struct",
+    }
+    info.update(extra or {})
+    return info
+
+
+def _path_dict(path) -> str:
+    import json
+
+    try:
+        return json.dumps(path.to_dict(), sort_keys=True, default=str)
+    except (TypeError, ValueError, AttributeError):
+        return repr(path)
+
+
+def sources(prefix: str, what: str, parts: Mapping[str, Any], info: Mapping[str, Any],
+            precision: str, sample_time_s: float, includes: tuple[str, ...] = (),
+            header_extra: tuple[str, ...] = ()) -> dict[str, str]:
+    """``{prefix.h: ..., prefix.c: ...}`` from the strategy ``parts`` (tables, state members,
+    static functions, reset and step bodies, number of requests, helpers used)."""
+    P, up = prefix, prefix.upper()
+    args = ARGS.replace("P_real", f"{P}_real")
+    members = list(parts["members"]) or ["    int unused;"]
+    header = "\n".join([
+        *banner(P, what, info),
+        f"#ifndef {up}_H", f"#define {up}_H", "",
+        *real_typedef(P, precision), "",
+        f"#define {up}_SAMPLE_TIME_S {c_number(sample_time_s)} /* [s] */",
+        f"#define {up}_N_REQUESTS {parts['n_requests']}",
+        f"#define {up}_OK 0",
+        f"#define {up}_ERR_MEASUREMENT {ERR_MEASUREMENT}", *header_extra, "",
+        "typedef struct {", *members, f"}} {P}_state;", "",
+        "/* Start in steady motion at the demand [N m] and the measured speeds [rad/s]. */",
+        f"int {P}_reset({P}_state *s, {args});",
+        "/* One ECU sample: demand [N m], measured speeds [rad/s] -> requests [N m]. */",
+        f"int {P}_step({P}_state *s, {args}, {P}_real requests_Nm[{up}_N_REQUESTS]);", "",
+        f"#endif /* {up}_H */", ""])
+    check = ("    if (!isfinite(engine_speed_radps) || !isfinite(wheel_speed_radps))\n"
+             f"        return {up}_ERR_MEASUREMENT;\n")
+    body = [f"/* {P}: generated by throttlectl; see {P}.h. */", "#include <math.h>",
+            *[f'#include "{inc}"' for inc in includes], f'#include "{P}.h"', "",
+            *parts["tables"], "", math_helpers(P, parts["helpers"]),
+            *[f + "\n" for f in parts["funcs"]],
+            f"int {P}_reset({P}_state *s, {args})\n{{\n{check}"
+            f"    {{\n{_indent(parts['reset'])}    }}\n    return {up}_OK;\n}}\n",
+            f"int {P}_step({P}_state *s, {args}, {P}_real requests_Nm[{up}_N_REQUESTS])\n"
+            f"{{\n{check}    {{\n{_indent(parts['step'])}    }}\n    return {up}_OK;\n}}\n"]
+    return {f"{P}.h": header, f"{P}.c": "\n".join(body)}
+
+
+def _indent(text: str) -> str:
+    return "".join(("    " + ln if ln else ln) + "\n" for ln in text.splitlines())
+
+
+__all__ = ["design_info", "sources"]
