@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 import time
+from pathlib import Path
 
 from throttlectl.errors import PlantFileError
 
@@ -223,7 +224,12 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
                    help="folder for bode.png, pole_zero.png and, with --export, the filter as "
                         "JSON and C (default: ./throttlectl-design)")
     p.add_argument("--export", action="store_true",
-                   help="also write <name>.json, <name>.h and <name>.c for an ECU")
+                   help="also write <name>.json, <name>.h and <name>.c for an ECU; for a feedback "
+                        "strategy (active damping, LQG, MPC) its embedded C (README, "
+                        "'Embedded C')")
+    p.add_argument("--precision", choices=("float64", "float32"), default="float64",
+                   help="arithmetic of a feedback strategy's exported C (default float64; "
+                        "-DTHROTTLECTL_FLOAT32 switches a float64 export too)")
     p.add_argument("--json", action="store_true", help="print the coefficients as JSON")
 
 
@@ -238,6 +244,10 @@ def run_design(args):
 
     prepared = prepare(Case(args.plant, args.gear, args.rpm, args.controller, linear=True))
     plant, strategy = prepared.design.design, prepared.strategy
+    from throttlectl.strategies import embedded
+
+    if embedded.is_exportable(strategy):
+        return _export_feedback(args, prepared, design_record(prepared.design))
     if not hasattr(strategy, "sos"):
         raise ControllerFileError(args.controller, "type", "is not a linear filter: only linear "
                                   "filters have coefficients, Bode plots and exports")
@@ -267,6 +277,33 @@ def run_design(args):
     written = "bode.png, pole_zero.png" + (f", {safe}.json, {safe}.h, {safe}.c" if args.export else "")
     lines.append(f"written: {args.out}/ ({written})")
     return "\n".join(lines)
+
+
+def _export_feedback(args, prepared, design: dict):
+    """``design --export`` of a feedback strategy: its embedded C into ``--out``."""
+    from throttlectl.errors import ControllerFileError
+    from throttlectl.io.atomic import atomic_directory
+    from throttlectl.strategies import embedded
+
+    strategy = prepared.strategy
+    if not args.export:
+        raise ControllerFileError(args.controller, "type", "is a feedback strategy: it has no "
+                                  "filter coefficients or Bode plots; add --export to write its "
+                                  "embedded C")
+    stem = "".join(c if c.isalnum() else "_" for c in Path(str(args.controller)).stem)
+    prefix = stem if stem[:1].isalpha() else f"c_{stem}"
+    with atomic_directory(args.out) as tmp:
+        written = embedded.export_strategy(strategy, tmp, prefix, design, args.precision)
+    names = sorted(str(p.relative_to(tmp)) for p in written)
+    ours = [n for n in names if not n.startswith("osqp/")]
+    extra = f" and OSQP's generated solver ({len(names) - len(ours)} files under osqp/)" \
+        if len(ours) < len(names) else ""
+    if args.json:
+        return {"strategy": strategy.name, "prefix": prefix, "precision": args.precision,
+                "files": names, "design": design}
+    return (f"{strategy.name}: embedded C ({args.precision}), sample time "
+            f"{strategy.sample_time_s:g} s, designed on {design['plant']} gear {design['gear']}"
+            f"\nwritten: {args.out}/ ({', '.join(ours)}{extra})")
 
 
 # ---- sweep -----------------------------------------------------------------------------------
