@@ -30,20 +30,22 @@ from throttlectl.strategies.embedded.assemble import design_info, sources
 from throttlectl.strategies.embedded.cwriter import c_number, c_table
 from throttlectl.strategies.embedded.linear_c import limits_c, observer_c
 from throttlectl.strategies.embedded.mpc_maps import osqp_maps, parameter_map
+from throttlectl.strategies.embedded.polish_c import polish_c
 
 LIMIT_TOL_Nm = 1e-6  # as throttlectl.strategies.mpc.controller.LIMIT_TOL_Nm
 
 
-def embedded_backend(controller):
-    """A fresh condensed OSQP backend for ``controller``'s problem with its OSQP options (the
-    defaults for another backend) and polishing off, as the generated solver runs."""
+def embedded_backend(controller, polishing: bool | None = None):
+    """A fresh condensed OSQP backend (no solve yet) for ``controller``'s problem with its OSQP
+    options (the backend's defaults for another backend), ``polishing`` overriding theirs."""
     from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, OSQPOptions
 
     options = getattr(controller.backend, "options", None)
     if not isinstance(options, OSQPOptions):
         options = OSQPOptions()
-    return OSQPBackend(controller.problem, "condensed",
-                       dataclasses.replace(options, polishing=False))
+    if polishing is not None:
+        options = dataclasses.replace(options, polishing=bool(polishing))
+    return OSQPBackend(controller.problem, "condensed", options)
 
 
 def osqp_files(backend, prefix: str) -> dict[str, str]:
@@ -116,6 +118,10 @@ def mpc_parts(controller, backend, P: str) -> dict:
     tables, members, funcs = observer_c(controller.observer, P)
     lt, lf = limits_c(controller.limits, P, na)
     st, sm, sreset, sstep = _shaper_parts(controller.fallback_shaper, R)
+    polishing = bool(maps.settings["polishing"])
+    if polishing:
+        st_ = backend.solver.settings
+        funcs = funcs + [polish_c(P, nv, nc, float(st_.delta), int(st_.polish_refine_iter))]
     tables += [*lt, "/* QP parameter p = G_x x + G_u u_prev + G_r u_ref */",
                c_table("MPC_GX", pm.G_x, R), c_table("MPC_GU", pm.G_u, R),
                c_table("MPC_GR", pm.G_r, R),
@@ -137,13 +143,14 @@ def mpc_parts(controller, backend, P: str) -> dict:
                 "    long projections; /* commands the hard limits changed */",
                 f"    {R} max_violation_Nm;",
                 "    long last_iterations; /* ADMM iterations of the last solve */",
-                "    long last_status; /* OSQP status_val of the last solve */"]
+                "    long last_status; /* OSQP status_val of the last solve */",
+                "    long last_polish; /* 1 polished, 0 polish rejected, -1 no active set */"]
     reset = (f"    {R} req[{pu}];\n"
              "    int i;\n"
              "    s->solver_failures = s->fallback_shifted = s->fallback_shaped = 0;\n"
              "    s->constraint_violations = s->projections = 0;\n"
              "    s->max_violation_Nm = 0;\n"
-             "    s->last_iterations = 0;\n    s->last_status = 0;\n"
+             "    s->last_iterations = 0;\n    s->last_status = 0;\n    s->last_polish = 0;\n"
              "    s->has_plan = s->has_warm = 0;\n    s->plan_index = 0;\n"
              "    /* a fresh solver, as the Python backend's reset: initial rho, zero iterates */\n"
              f"    osqp_update_rho(&{P}_solver, ({R}){c_number(maps.settings['rho'])});\n"
@@ -181,6 +188,9 @@ def mpc_parts(controller, backend, P: str) -> dict:
             "    if (ok) {\n"
             f"        const OSQPFloat *xs = {P}_solver.solution->x;\n"
             f"        if (osqp_solve(&{P}_solver)) ok = 0;\n"
+            + (f"        if (ok && {P}_solver.info->status_val == OSQP_SOLVED) "
+               "s->last_polish = polish();\n"
+               if polishing else "") +
             f"        s->last_iterations = (long){P}_solver.info->iter;\n"
             f"        s->last_status = (long){P}_solver.info->status_val;\n"
             f"        if ({P}_solver.info->status_val != OSQP_SOLVED) ok = 0;\n"
@@ -233,8 +243,10 @@ def mpc_sources(controller, prefix: str, design=None, precision: str = "float64"
     backend = embedded_backend(controller)
     parts = mpc_parts(controller, backend, prefix)
     settings = parts["settings"]
+    polish = ("OSQP's polishing reimplemented with static memory" if settings["polishing"]
+              else "no polishing, as the backend")
     extra = {"QP solver": (f"OSQP {_osqp_version()} generated code (embedded mode 2: vectors "
-                           "q, l, u updated each step, adaptive rho; no polishing), condensed "
+                           f"q, l, u updated each step, adaptive rho; {polish}), condensed "
                            f"QP, horizon {controller.settings.horizon}; Python backend of the "
                            f"controller: {getattr(controller.backend, 'name', '?')}"),
              "OSQP settings": settings,
@@ -246,7 +258,8 @@ def mpc_sources(controller, prefix: str, design=None, precision: str = "float64"
     info = design_info(controller, design, precision, extra)
     files = sources(prefix, "anti-jerk MPC (Kalman filter + condensed QP on OSQP)", parts, info,
                     precision, controller.sample_time_s,
-                    includes=("osqp.h", f"{prefix}_workspace.h"),
+                    includes=("osqp.h", "types.h", "algebra_impl.h", "auxil.h",
+                              f"{prefix}_workspace.h"),
                     header_extra=(f"#define {prefix.upper()}_HORIZON "
                                   f"{controller.settings.horizon}",))
     files.update(osqp_files(backend, prefix))

@@ -28,6 +28,11 @@ OSQP_RELAXED = ("-Wno-empty-body", "-Wno-missing-field-initializers", "-Wno-pare
 """Warnings OSQP 1.1.3's own sources and generated workspace raise under -Wall -Wextra."""
 
 
+MPC_COUNTERS = ("solver_failures", "fallback_shifted", "fallback_shaped", "constraint_violations",
+                "projections", "max_violation_Nm", "last_iterations", "last_status", "last_polish")
+"""The MPC state's counters :meth:`CompiledStrategy.counters` reads."""
+
+
 class CompileError(ThrottlectlError, RuntimeError):
     """gcc refused an exported source (the message holds its diagnostics)."""
 
@@ -60,8 +65,15 @@ def compile_export(directory: str | Path, prefix: str, float32: bool = False,
         includes += [f"-I{directory / 'osqp' / 'inc' / 'public'}",
                      f"-I{directory / 'osqp' / 'inc' / 'private'}", f"-I{directory / 'osqp'}"]
     shim = build / f"{prefix}_sil_shim.c"
+    up = prefix.upper()
+    counters = "".join(f"    case {i}: return (double)s->{name};\n"
+                       for i, name in enumerate(MPC_COUNTERS))
     shim.write_text(f'#include <stddef.h>\n#include "{prefix}.h"\n'
-                    f"size_t {prefix}_sil_state_size(void) {{ return sizeof({prefix}_state); }}\n")
+                    f"size_t {prefix}_sil_state_size(void) {{ return sizeof({prefix}_state); }}\n"
+                    f"#ifdef {up}_HORIZON\n"
+                    f"double {prefix}_sil_counter(const {prefix}_state *s, int which)\n{{\n"
+                    f"    switch (which) {{\n{counters}    default: return -1.0;\n    }}\n}}\n"
+                    "#endif\n")
     objects = []
     ours = sorted(directory.glob("*.c")) + [shim]
     for src in ours:
@@ -97,6 +109,7 @@ class CompiledStrategy:
     def __init__(self, library, prefix: str, n_requests: int, sample_time_s: float,
                  float32: bool = False, name: str | None = None):
         self._lib = ctypes.CDLL(str(library))
+        self._prefix = prefix
         real = ctypes.c_float if float32 else ctypes.c_double
         size = getattr(self._lib, f"{prefix}_sil_state_size")
         size.restype = ctypes.c_size_t
@@ -110,6 +123,15 @@ class CompiledStrategy:
         self.n_requests = n_requests
         self.sample_time_s = float(sample_time_s)
         self.name = name or f"{prefix} (C)"
+
+    def counters(self) -> dict[str, float]:
+        """The MPC's counters (:data:`MPC_COUNTERS`) from the C state; empty for the others."""
+        fn = getattr(self._lib, f"{self._prefix}_sil_counter", None)
+        if fn is None:
+            return {}
+        fn.restype = ctypes.c_double
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        return {name: fn(self._state, i) for i, name in enumerate(MPC_COUNTERS)}
 
     def _speeds(self, measurement):
         try:
