@@ -53,8 +53,10 @@ def mpc_osqp_definition() -> dict:
 
 
 def design(controller, plant=PLANT):
+    """Prepared case of a controller name, definition, or a factory of strategy objects."""
     label = "mpc" if isinstance(controller, dict) else None
-    return prepare(Case(plant, strategy=controller, label=label))
+    strategy = controller() if callable(controller) else controller
+    return prepare(Case(plant, strategy=strategy, label=label))
 
 
 def build(tmp_path_factory, controller, plant=PLANT, float32=False):
@@ -69,15 +71,15 @@ def build(tmp_path_factory, controller, plant=PLANT, float32=False):
     return CompiledStrategy(lib, "thr", n, ref.sample_time_s, float32=float32), ref
 
 
-def lockstep_run(compiled, reference, plant=PLANT):
+def lockstep_run(compiled, reference, plant=PLANT, healthy=True):
     loop = LockStep(compiled, reference)
     result = run_case(Case(plant, strategy=loop, manoeuvre=MANOEUVRE))
-    assert result.healthy, result.health
+    assert result.healthy or not healthy, result.health
     return np.array(loop.differences_Nm), result
 
 
 @pytest.mark.parametrize("controller", ["active_damping", "lqg"])
-@pytest.mark.parametrize("plant", [PLANT, "genta_ex31_1"])
+@pytest.mark.parametrize("plant", [PLANT, "genta_ex31_1", "genta_ex31_1_hev"])
 def test_float64_matches_python_in_the_loop(tmp_path_factory, controller, plant):
     compiled, reference = build(tmp_path_factory, controller, plant)
     diff, result = lockstep_run(compiled, reference, plant)
@@ -88,6 +90,23 @@ def test_float64_matches_python_in_the_loop(tmp_path_factory, controller, plant)
         assert reference.saturated_steps > 0
     # the C commanded the plant: the run reached the full-pedal torque
     assert np.max(result.signals["torque_command_Nm"]) > 30.0
+
+
+def test_classic_active_damping_matches_python(tmp_path_factory):
+    """The PD on the measured speed difference (no observer), with its derivative term, clipped
+    to the engine's range."""
+    from throttlectl.strategies.feedback import ActiveDamping
+
+    def classic():
+        return ActiveDamping(kp_Nms_per_rad=2.0, kd_Nms2_per_rad=0.02, torque_min_Nm=-4.0,
+                             torque_max_Nm=30.0, sample_time_s=0.01)
+
+    compiled, reference = build(tmp_path_factory, classic, "genta_ex31_1")
+    assert reference.observer is None
+    # torque capped at 30 N m below the 40 N m demand: the run is unhealthy by design
+    diff, result = lockstep_run(compiled, reference, "genta_ex31_1", healthy=False)
+    assert diff.max() <= 1e-9, diff.max()
+    assert np.isclose(np.max(result.signals["torque_command_Nm"]), 30.0)  # the clip acted
 
 
 @pytest.mark.parametrize("controller", ["active_damping", "lqg"])
