@@ -254,7 +254,9 @@ def mpc_sources(controller, prefix: str, design=None, precision: str = "float64"
                        "-Iosqp (OSQP's own sources: add -Wno-empty-body "
                        "-Wno-missing-field-initializers -Wno-parentheses -Wno-unused-function "
                        "-Wno-unused-parameter), link with -lm"),
-             "instances": f"one: OSQP's workspace is the global {prefix}_solver"}
+             "instances": f"one: OSQP's workspace is the global {prefix}_solver",
+             "float32": ("compiles (OSQP_USE_FLOAT), but OSQP does not reach its tolerances in "
+                         "float: not usable as it is (README, 'Embedded C')")}
     info = design_info(controller, design, precision, extra)
     files = sources(prefix, "anti-jerk MPC (Kalman filter + condensed QP on OSQP)", parts, info,
                     precision, controller.sample_time_s,
