@@ -52,6 +52,7 @@ LABELS: dict[str, tuple[str, str]] = {
     "seat_accel_mps2": ("Seat acceleration", "m/s²"),
     "vehicle_accel_mps2": ("Vehicle acceleration", "m/s²"),
     "time_s": ("Time", "s"),
+    "frequency_hz": ("Frequency", "Hz"),
 }
 
 #: Unit suffixes of identifiers (the project's one spelling) -> printed unit, longest first.

@@ -134,8 +134,36 @@ def strategies_section(spec, comparison, point, figs: Path, comfort: str) -> Sec
     sec.heading("Time histories")
     sec.figure(plot_time_histories(comparison.results, comparison.names, figs / "histories.png"),
                "Engine torque and seat acceleration; no filter (grey, dotted) in every row")
+    spectrum_block(sec, point, comparison, figs)
     frequency_response_blocks(sec, point, comparison, figs)
     return sec
+
+
+def spectrum_block(sec: Section, point, comparison, figs: Path) -> None:
+    """The seat acceleration's ISO 2631-1 Wd-weighted amplitude spectrum over each strategy's
+    tip-in (:mod:`throttlectl.reporting.spectrum`), the first mode marked."""
+    from throttlectl.reporting.spectrum import tip_in_spectrum
+    from throttlectl.reporting.spectrum_plots import plot_seat_spectra
+
+    spectra = {n: tip_in_spectrum(r) for n, r in zip(comparison.names, comparison.results)}
+    missing = [n for n, s in spectra.items() if s is None]
+    drawn = [s for s in spectra.values() if s is not None]
+    sec.heading("Seat-acceleration spectrum")
+    if not drawn:
+        sec.note("No run has a finite seat acceleration over a tip-in: no spectrum.")
+        return
+    mode = point.design.modes().shuffle_mode
+    f1 = mode.damped_frequency_hz if mode is not None else None
+    res = max(s.resolution_hz for s in drawn)
+    sec.figure(plot_seat_spectra(spectra, comparison.names, f1, figs / "seat_spectrum.png"),
+               "Amplitude spectrum of the seat acceleration from tip-in to tip-out, weighted "
+               "with ISO 2631-1 Wd (applied to the time signal before the transform; the top "
+               "row draws |Wd|), trend removed, Hann window, amplitude-corrected; resolution "
+               f"{res:.2f} Hz (1 / window length). The vertical line marks the first mode"
+               + (f" ({f1:.2f} Hz)." if f1 is not None else "."))
+    if missing:
+        sec.note("No spectrum (no finite seat acceleration over a tip-in): "
+                 + ", ".join(missing))
 
 
 def tradeoff_blocks(sec: Section, spec, comparison, figs: Path, comfort: str) -> None:
