@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 
 from throttlectl.errors import PlantFileError
 
@@ -353,12 +352,13 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
 def run_report(args):
     """Write the HTML strategy report (the main job).
 
-    Progress: on a terminal a bar counting the stages; otherwise one line per stage on stderr
-    (``report: [3/10] loop margins (previous stage 4.2 s)``), so that a log shows where the time
-    goes."""
-    from throttlectl.reporting.report import build_report, stage_names
+    Progress (:mod:`throttlectl.reporting.progress`): on a terminal a bar over the stages with
+    the count of the work inside the long ones (``gear x speed maps 23/60 cases``); otherwise
+    lines on stderr, one per stage (``report: [3/10] loop margins (previous stage 4.2 s)``) and at
+    most four more inside a counted stage, so that a log shows where the time goes."""
     from throttlectl.plant.spec import load_plant_spec
-    from throttlectl.reporting.report import nonlinear_variant
+    from throttlectl.reporting.progress import LogProgress, TerminalProgress
+    from throttlectl.reporting.report import build_report, nonlinear_variant, stage_names
 
     strategies = ([c.strip() for c in args.controllers.split(",") if c.strip()]
                   if args.controllers else None)
@@ -366,29 +366,15 @@ def run_report(args):
     stages = stage_names(bool(spec.gearbox_ratios), nonlinear_variant(spec)[0] is not None,
                          args.notebooks)
     command = ["throttlectl", *getattr(args, "argv", sys.argv[1:])]
+
+    def build(progress):
+        return build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
+                            args.executor, progress, args.max_response_time,
+                            args.robustness_samples, command)
+
     if sys.stderr.isatty():
-        with progress_bar(len(stages), "report") as bar:
-            bar.unit = "stage"
-
-            def progress(label):
-                bar.set_postfix_str(label)
-                bar.update(1)
-
-            out = build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
-                               args.executor, progress, args.max_response_time,
-                               args.robustness_samples, command)
+        with TerminalProgress(len(stages)) as progress:
+            out = build(progress)
     else:
-        clock = {"t": time.perf_counter(), "n": 0}
-
-        def progress(label):
-            now = time.perf_counter()
-            clock["n"] += 1
-            previous = (f" (previous stage {now - clock['t']:.1f} s)" if clock["n"] > 1 else "")
-            print(f"report: [{clock['n']}/{len(stages)}] {label}{previous}", file=sys.stderr,
-                  flush=True)
-            clock["t"] = now
-
-        out = build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
-                           args.executor, progress, args.max_response_time,
-                           args.robustness_samples, command)
+        out = build(LogProgress(len(stages)))
     return f"report written: {out}/index.html"

@@ -40,17 +40,36 @@ def available_strategies() -> list[str]:
 
 
 class Stages:
-    """Names each stage to ``progress`` as it starts and records how long it took [s]."""
+    """Names each stage to ``progress`` as it starts, records how long it took [s], and counts
+    the work inside a stage (:mod:`throttlectl.reporting.progress`)."""
 
-    def __init__(self, progress: Callable[[str], None] | None):
-        self.progress = progress or (lambda label: None)
+    def __init__(self, progress):
+        if progress is not None and hasattr(progress, "stage"):
+            self._stage, self._count = progress.stage, getattr(progress, "count", None)
+        else:  # a plain callable: stage names only
+            self._stage, self._count = progress or (lambda label: None), None
         self.times_s: dict[str, float] = {}
         self._current: tuple[str, float] | None = None
 
     def __call__(self, name: str) -> None:
         self.done()
-        self.progress(name)
+        self._stage(name)
         self._current = (name, time.perf_counter())
+
+    def counter(self, total: int, unit: str, per_tick: int = 1) -> Callable[[int], None] | None:
+        """A ``progress(n)`` callback for a study (:func:`throttlectl.studies.sweep.run_items`:
+        ``n`` items finished since the last call), each item ``per_tick`` units of work, that
+        reports ``count(done, total, unit)``; None when nobody listens."""
+        if self._count is None:
+            return None
+        report, done = self._count, [0]
+        report(0, total, unit)
+
+        def tick(n: int) -> None:
+            done[0] = min(total, done[0] + n * per_tick)
+            report(done[0], total, unit)
+
+        return tick
 
     def done(self) -> None:
         if self._current is not None:
@@ -89,8 +108,10 @@ def build_report(plant: str = "genta_ex31_1_si", out_dir: str | Path = "throttle
         Engine speeds of the sweep (every gear of the table) [rpm].
     notebooks : bool
         Also execute the bundled notebooks and render them to HTML beside the report.
-    progress : callable, optional
-        Called with the stage's name as each stage starts (:func:`stage_names`).
+    progress : object or callable, optional
+        ``progress.stage(name)`` as each stage starts (:func:`stage_names`) and
+        ``progress.count(done, total, unit)`` inside the sweep and the robustness study
+        (:mod:`throttlectl.reporting.progress`); a plain callable gets the stage names only.
     max_response_time_s : float, optional
         Response-time limit of the recommendation [s]: slower strategies are not recommended.
     robustness_samples : int
@@ -132,14 +153,15 @@ def build_report(plant: str = "genta_ex31_1_si", out_dir: str | Path = "throttle
         margins_sec = rs.margins_section(spec, comparison)
         stage("robustness")
         robust_sec, study = (rs.robustness_section(spec, comparison.names, robustness_samples,
-                                                   ROBUSTNESS_SEED, executor, figs, comfort)
+                                                   ROBUSTNESS_SEED, executor, figs, comfort,
+                                                   stage.counter)
                              if robustness_samples else (None, None))
         sections: list[Section] = [plant_sec, strat_sec, margins_sec]
         sections += [robust_sec] if robust_sec is not None else []
         if spec.gearbox_ratios:
             stage("gear x speed maps")
             sections.append(rs.maps_section(spec, comparison.names, sweep_rpm, executor, figs,
-                                            comfort))
+                                            comfort, stage.counter))
         if truth_spec is not None:
             stage("nonlinear plant")
             sections.append(rs.nonlinear_section(truth_spec, truth_why, comparison.names, figs,

@@ -222,7 +222,10 @@ def margins_section(spec, comparison) -> Section:
 
 
 def robustness_section(spec, names, samples: int, seed: int, executor: str, figs: Path,
-                       comfort: str, progress=None):
+                       comfort: str, counter=None):
+    """The robustness study's summary; ``counter(total, unit, per_tick)`` (optional, as
+    :meth:`throttlectl.reporting.report.Stages.counter`) gives its progress callback, counting
+    runs (varied plants x strategies)."""
     from throttlectl.reporting.robustness_plots import plot_robustness
     from throttlectl.studies.robustness import robustness
 
@@ -231,6 +234,9 @@ def robustness_section(spec, names, samples: int, seed: int, executor: str, figs
     if not chosen:
         sec.note("None of the main strategies is among those compared.")
         return sec, None
+    # one item of the study is a varied plant, run with every chosen strategy
+    progress = (counter(samples * len(chosen), "runs", len(chosen))
+                if counter is not None else None)
     study = robustness(spec, chosen, samples=samples, seed=seed, comfort=comfort,
                        executor=executor, progress=progress)
     meta = study.metadata
@@ -259,7 +265,10 @@ def robustness_section(spec, names, samples: int, seed: int, executor: str, figs
     return sec, study
 
 
-def maps_section(spec, names, rpms, executor, figs: Path, comfort: str) -> Section | None:
+def maps_section(spec, names, rpms, executor, figs: Path, comfort: str,
+                 counter=None) -> Section | None:
+    """First mode per gear and speed, the sweep's heat maps; ``counter`` as in
+    :func:`robustness_section` (counting cases)."""
     from throttlectl.reporting.plots import plot_sweep_heatmaps
     from throttlectl.studies.modemap import first_mode_map
     from throttlectl.studies.sweep import sweep
@@ -276,7 +285,9 @@ def maps_section(spec, names, rpms, executor, figs: Path, comfort: str) -> Secti
                "First-mode frequency and damping versus gear and engine speed")
     chosen = [s for s in SWEEP_STRATEGIES if s in names]
     gears = list(range(1, len(spec.gearbox_ratios) + 1))
-    result = sweep(spec.path, chosen, gears, list(rpms), executor=executor)
+    progress = (counter(len(chosen) * len(gears) * len(rpms), "cases")
+                if counter is not None else None)
+    result = sweep(spec.path, chosen, gears, list(rpms), executor=executor, progress=progress)
     sec.text("Tip-in held 1.5 s then released, from steady running at each gear and engine speed, "
              "through the plant's own torque path evaluated at each speed. 'auto' filters are "
              "designed on each case's first mode (scheduled), feedback on each case's plant.")
