@@ -138,18 +138,6 @@ def test_report_with_an_unknown_controller_fails_cleanly(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_report_renders_notebooks(tmp_path, monkeypatch):
-    pytest.importorskip("nbconvert")
-    from throttlectl.reporting import notebooks
-
-    first_only = notebooks.notebook_paths()[:1]
-    monkeypatch.setattr(notebooks, "notebook_paths", lambda: first_only)
-    written = notebooks.render_notebooks(tmp_path / "nb")
-    assert [p.name for p in written] == ["01_genta_examples.html"]
-    page = written[0].read_text()
-    assert "Example 31.1" in page and "J_v* = 0.6956" in page  # executed, outputs included
-
-
 def test_dask_cluster_without_workers_is_an_error_not_a_hang(monkeypatch):
     """Issue 16 item 7: with every worker gone the client waited for ever."""
     from dask.distributed import LocalCluster

@@ -6,6 +6,7 @@ Needs the optional extra ``throttlectl[notebooks]``.
 from __future__ import annotations
 
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 from throttlectl.io.bundled import bundled_dir
@@ -36,19 +37,34 @@ def execute_notebook(path: Path, timeout_s: float = NOTEBOOK_TIMEOUT_S):
     return nb
 
 
-def render_notebooks(folder: Path) -> list[Path]:
-    """Execute every bundled notebook and write it as HTML into ``folder``."""
+def notebook_html(nb) -> str:
+    """An executed notebook as one self-contained HTML page (nbconvert's HTMLExporter: figures
+    embedded as ``data:image/png`` images)."""
     try:
         from nbconvert import HTMLExporter
     except ImportError:
         raise ThrottlectlError("rendering notebooks needs the optional extra: "
                                "pip install 'throttlectl[notebooks]'") from None
+    body, _ = HTMLExporter().from_notebook_node(nb)
+    return body
+
+
+def render_notebooks(folder: Path, execute: Callable[[Path], object] | None = None) -> list[Path]:
+    """Execute every bundled notebook and write it as HTML into ``folder``.
+
+    Parameters
+    ----------
+    folder : Path
+        Created if missing; ``<stem>.html`` per notebook.
+    execute : callable, optional
+        ``execute(path) -> notebook`` (default :func:`execute_notebook`); the test suite passes
+        the notebooks it has executed already, so that none runs twice.
+    """
+    execute = execute or execute_notebook
     folder.mkdir(parents=True, exist_ok=True)
-    exporter = HTMLExporter()
     written = []
     for path in notebook_paths():
-        body, _ = exporter.from_notebook_node(execute_notebook(path))
         out = folder / f"{path.stem}.html"
-        out.write_text(body)
+        out.write_text(notebook_html(execute(path)))
         written.append(out)
     return written
