@@ -68,7 +68,78 @@ def test_the_parameter_table_has_units_and_the_notes_marks():
     from throttlectl.reporting.plant_table import parameter_rows
 
     rows = {r[0]: r for r in parameter_rows(load_plant_spec("genta_ex31_1_si"))}
-    assert rows["elements.clutch.stiffness_Nm_per_rad"][1:] == ("975", "N m/rad", "source")
+    # inherited from genta_ex31_1.toml: its source, its marks
+    assert rows["elements.clutch.stiffness_Nm_per_rad"][1:] == (
+        "975", "N m/rad", "source of genta_ex31_1.toml")
     assert rows["vehicle.mass_kg"][1:3] == ("950", "kg")
-    assert rows["engine.torque_path.delay_s"][3] == "typical (plant notes)"
-    assert rows["engine.torque_path.spark.reserve_Nm"][3] == "assumed (plant notes)"
+    assert rows["vehicle.air_density_kgpm3"][3] == "back-computed (genta_ex31_1.toml comment)"
+    assert rows["gears.gearbox_ratios"][3].startswith("assumed: gears 1, 3, 4, 5")
+    assert rows["engine.torque_path.delay_crank_deg"][3] == "typical (genta_ex31_1_si.toml notes)"
+    # ASSUMED four lines below the field's name, in the same bullet
+    assert rows["engine.torque_path.time_constant_s"][3] == "assumed (genta_ex31_1_si.toml notes)"
+    assert rows["engine.torque_path.spark.reserve_Nm"][3] == "assumed (genta_ex31_1_si.toml notes)"
+    # the spark path's own bullet (no mark) wins over the air path's TYPICAL delay_crank_deg
+    assert rows["engine.torque_path.spark.delay_crank_deg"][3] == "source"
+
+
+PLANT_WITH_MARKS = '''
+extends = "genta_ex31_1"
+name = "marked"
+source = "a test"
+notes = """
+Lead text, no bullet: speed_exponent = 1 ASSUMED here is prose, not a bullet.
+- time_constant_s = 0.05 at reference_speed_rpm = 1500: manifold lag, with a plenum of half the
+  displacement, ASSUMED.
+- delay_crank_deg = 360: induction to power stroke, TYPICAL.
+- spark path, [engine.torque_path.spark]:
+  - delay_crank_deg = 180: one firing interval (720 / 4 deg).
+  - reserve_Nm = 5: MEASURED on the bench,
+    over ten tip-ins.
+- max_retard_Nm = 9: an unscoped bullet, ESTIMATED (the spark table has no bullet for it).
+"""
+
+[engine.torque_path]
+model = "air_path"
+delay_crank_deg = 360.0
+delay_s = 0.010               # ESTIMATED from the throttle's step response
+time_constant_s = 0.050
+reference_speed_rpm = 1500.0
+speed_exponent = 1.0          # tau ~ 1/n (mean-value model)
+
+[engine.torque_path.spark]
+reserve_Nm = 5.0
+max_retard_Nm = 9.0
+delay_crank_deg = 180.0
+
+[vehicle]
+# the mass of a small car with two occupants,
+# TYPICAL
+mass_kg = 1000.0
+
+# a blank line ends a comment block: this ASSUMED marks nothing
+
+frontal_area_m2 = 1.8
+'''
+
+
+def test_each_parameter_reads_its_own_marks_from_a_written_plant_file(tmp_path):
+    from throttlectl.plant.spec import load_plant_spec
+    from throttlectl.reporting.plant_table import parameter_rows
+
+    path = tmp_path / "marked.toml"
+    path.write_text(PLANT_WITH_MARKS)
+    rows = {r[0]: r[3] for r in parameter_rows(load_plant_spec(str(path)))}
+    tp = "engine.torque_path"
+    assert rows[f"{tp}.time_constant_s"] == "assumed (marked.toml notes)"  # continuation line
+    assert rows[f"{tp}.reference_speed_rpm"] == "assumed (marked.toml notes)"  # same bullet
+    assert rows[f"{tp}.delay_crank_deg"] == "typical (marked.toml notes)"
+    assert rows[f"{tp}.spark.delay_crank_deg"] == "source"  # its scoped bullet has no mark
+    assert rows[f"{tp}.spark.reserve_Nm"] == "measured (marked.toml notes)"
+    assert rows[f"{tp}.spark.max_retard_Nm"] == "estimated (marked.toml notes)"
+    assert rows[f"{tp}.delay_s"] == "estimated (marked.toml comment)"
+    assert rows[f"{tp}.speed_exponent"] == "source"
+    assert rows["vehicle.mass_kg"] == "typical (marked.toml comment)"  # the block above
+    assert rows["vehicle.frontal_area_m2"] == "source"
+    # inherited: the base's marks and source
+    assert rows["vehicle.rolling_radius_m"] == "source of genta_ex31_1.toml"
+    assert rows["tire.vertical_load_N"] == "back-computed (genta_ex31_1.toml comment)"

@@ -44,8 +44,10 @@ def plant_section(spec, figs: Path, no_nonlinear: str | None) -> tuple[Section, 
     sec.heading("Parameters")
     sec.table(["field", "value", "unit", "provenance"], parameter_rows(spec),
               f"Plant file {Path(spec.path).name}: every number, its unit and where it comes "
-              "from ('source': the file's source above; 'typical' / 'assumed': marked so in the "
-              "file's notes)")
+              "from: the mark (typical, assumed, back-computed, measured, estimated) the plant "
+              "file gives that value in its notes or in a comment beside it, else 'source' (the "
+              "file's source above; 'source of BASE.toml': inherited through extends, that "
+              "file's source)")
     sec.heading("Modes")
     analysis = linear.modes()
     rows, classes = [], []
