@@ -88,19 +88,21 @@ MAIN_C = r"""
 int main(int argc, char **argv)
 {{
     {p}_state s;
-    double u;
-    double u0 = 0.0;
-    if (argc > 1 && sscanf(argv[1], "%lf", &u0) != 1) return 2;
+    {t} u;
+    {t} u0 = 0;
+    if (argc > 1 && sscanf(argv[1], "{fmt}", &u0) != 1) return 2;
     {p}_init(&s, u0);
-    while (scanf("%lf", &u) == 1) printf("%.17g\n", {p}_step(&s, u));
+    while (scanf("{fmt}", &u) == 1) printf("%.17g\n", (double){p}_step(&s, u));
     return 0;
 }}
 """
+C_TYPES = {"float64": ("double", "%lf"), "float32": ("float", "%f")}
 
 
-def _compile(flt, tmp_path, prefix="tf"):
-    export.export_c(flt, tmp_path, prefix, DESIGN)
-    (tmp_path / "main.c").write_text(MAIN_C.format(p=prefix))
+def _compile(flt, tmp_path, prefix="tf", precision="float64"):
+    export.export_c(flt, tmp_path, prefix, DESIGN, precision)
+    t, fmt = C_TYPES[precision]
+    (tmp_path / "main.c").write_text(MAIN_C.format(p=prefix, t=t, fmt=fmt))
     exe = tmp_path / "prog"
     subprocess.run([GCC, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2",
                     "-o", str(exe), str(tmp_path / "main.c"), str(tmp_path / f"{prefix}.c"),
@@ -137,6 +139,68 @@ def test_c_init_is_steady_state(tmp_path, key):
     exe = _compile(_filters()[key], tmp_path)
     y = _run_c(exe, np.full(200, 321.5), u0=321.5)
     assert np.max(np.abs(y - 321.5)) <= 1e-9 * 321.5
+
+
+@pytest.mark.skipif(GCC is None, reason="gcc not found on PATH: cannot compile the C export")
+@pytest.mark.parametrize("key", list(_filters()))
+def test_float32_c_export_matches_python_to_its_stated_tolerance(tmp_path, key):
+    """Compiled with -std=c99 -pedantic -Wall -Wextra -Werror; within float32_tolerance of the
+    double-precision Python filter, and really single precision (further off than doubles)."""
+    flt = _filters()[key]
+    exe = _compile(flt, tmp_path, precision="float32")
+    header = (tmp_path / "tf.h").read_text()
+    assert "float tf_step(tf_state *s, float u);" in header and "double" not in header
+    assert "double" not in (tmp_path / "tf.c").read_text()
+    u = _input(3000)
+    y_c = _run_c(exe, u)
+    flt.reset(0.0, {})
+    y_py = np.array([flt.step(float(x), {}) for x in u])
+    scale = max(1.0, float(np.max(np.abs(y_py))))
+    err = np.max(np.abs(y_c - y_py)) / scale
+    assert err <= export.float32_tolerance(flt)
+    assert err > 1e-9  # single precision, not double
+    # steady state from init, to float32 accuracy
+    y0 = _run_c(exe, np.full(50, 321.5), u0=321.5)
+    assert np.max(np.abs(y0 - 321.5)) <= export.float32_tolerance(flt) * 321.5
+
+
+def test_float32_tolerance_from_the_conditioning():
+    notch, butter = _filters()["notch"], _filters()["butter4"]
+    (b0, b1, b2, _a0, a1, a2), = notch.sos
+    assert export.section_conditioning(notch) == pytest.approx(
+        [(1 + abs(a1) + abs(a2)) / abs(1 + a1 + a2)], rel=1e-12)
+    u = 2.0 ** -24
+    assert export.float32_tolerance(notch) == pytest.approx(
+        9 * u * (1 + export.section_conditioning(notch)[0]), rel=1e-12)
+    # 1 Hz corners at 100 Hz: poles within 0.07 of z = 1, conditioning ~1e3 per section
+    assert all(k > 500 for k in export.section_conditioning(butter))
+    assert export.float32_tolerance(butter) < 2e-3
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_exported_files_are_0644_whatever_the_umask(tmp_path, precision):
+    import stat
+
+    old = os.umask(0o077)
+    try:
+        paths = export.export_c(_filters()["notch"], tmp_path, "n", DESIGN, precision)
+        paths += (export.export_json(_filters()["notch"], tmp_path / "n.json", DESIGN),)
+    finally:
+        os.umask(old)
+    assert [stat.S_IMODE(p.stat().st_mode) for p in paths] == [0o644] * 3
+
+
+def test_unknown_precision_and_float32_overflow_are_errors():
+    from throttlectl.errors import ThrottlectlError
+    from throttlectl.strategies.c_precision import precision
+
+    with pytest.raises(ThrottlectlError, match="unknown precision 'float16'"):
+        export.c_sources(_filters()["notch"], "n", DESIGN, "float16")
+    with pytest.raises(ThrottlectlError, match="overflows float32"):
+        precision("float32").literal(1e39)
+    assert precision("float32").literal(0.1) == "1e-01f"  # shortest text of float32(0.1)
+    # reads back (as C's strtof does: the nearest float32) as the float32 of the value
+    assert np.float32(float(precision("float32").literal(1 / 3)[:-1])) == np.float32(1 / 3)
 
 
 def test_header_documents_design(tmp_path):
