@@ -209,3 +209,74 @@ def test_c_lookup_tables_match_the_python_schedule(tmp_path, capsys):
     grid = dict(zip(queries, lines))
     assert float(grid[(3, 2500.0)].split()[1]) == pytest.approx(
         sched.controller(3, 2500.0)["parameters"]["frequency_hz"], abs=TOL, rel=0)
+
+
+DRIVER_F32_C = r"""
+#include <stdio.h>
+#include "{p}.h"
+int main(void)
+{{
+    int gear;
+    float rpm;
+    {p}_params q;
+    while (scanf("%d %f", &gear, &rpm) == 2) {{
+        int rc = {p}_lookup(gear, rpm, &q);
+        if (rc != 0) {{ printf("%d\n", rc); continue; }}
+        printf("0 %.9g %.9g %.9g\n", (double)q.frequency_hz, (double)q.damping_ratio,
+               (double)q.pole_damping);
+    }}
+    return 0;
+}}
+"""
+
+
+@pytest.mark.skipif(GCC is None, reason="gcc not found on PATH: cannot compile the C export")
+def test_float32_lookup_tables_match_the_schedule_to_their_stated_tolerance(tmp_path, capsys):
+    """``schedule --export --precision float32``: float tables and arithmetic, compiled with
+    -std=c99 -pedantic -Wall -Wextra -Werror, within calibration_c.float32_tolerance of
+    Schedule.controller_at for each map row, on, between and outside the axis points."""
+    from throttlectl.strategies.calibration_c import float32_tolerance
+    from throttlectl.strategies.calibration_maps import schedule_maps
+
+    out = tmp_path / "sched"
+    assert main(["schedule", PLANT, "--family", "notch", "--gears", "1,3", "--rpm",
+                 "3500,1500,2500", "--no-compare", "--export", "--precision", "float32",
+                 "--out", str(out)]) == 0
+    capsys.readouterr()
+    p = "notch_schedule"
+    h, c = (out / f"{p}{ext}" for ext in (".h", ".c"))
+    assert "float frequency_hz;" in h.read_text() and "double" not in c.read_text()
+    assert [stat.S_IMODE(f.stat().st_mode) for f in (h, c)] == [0o644, 0o644]
+    (tmp_path / "main.c").write_text(DRIVER_F32_C.format(p=p))
+    exe = tmp_path / "lookup"
+    subprocess.run([GCC, "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2",
+                    "-I", str(out), "-o", str(exe), str(tmp_path / "main.c"), str(c), "-lm"],
+                   check=True, capture_output=True, text=True)
+    queries = [(g, n) for g in (1, 3) for n in (900.0, 1500.0, 1800.5, 2500.0, 3123.4, 3500.0,
+                                                 6000.0)]
+    text = "\n".join(f"{g} {n!r}" for g, n in queries + [(2, 1500.0)])
+    lines = subprocess.run([str(exe)], input=text, check=True, capture_output=True,
+                           text=True).stdout.splitlines()
+    assert lines[-1] == "-1"
+    sched = scheduling.schedule(load_plant_spec(PLANT), "notch", (1, 3),
+                                (3500.0, 1500.0, 2500.0))
+    maps = {m.name.split("_", 1)[1]: m for m in schedule_maps(sched)}
+    keys = ("frequency_hz", "damping_ratio", "pole_damping")
+    worst = 0.0
+    for (g, n), line in zip(queries, lines):
+        rc, *got = line.split()
+        assert rc == "0"
+        want = sched.controller_at(g, n)["parameters"]
+        row = list(maps["frequency_hz"].y).index(g)
+        for k, v in zip(keys, got):
+            tol = float32_tolerance(maps[k].values[row], maps[k].x)
+            err = abs(float(v) - want[k])
+            assert err <= tol, (g, n, k, err, tol)
+            worst = max(worst, err / tol)
+    assert worst > 0.0  # single precision, not double: some error shows
+
+
+def test_precision_needs_export(capsys):
+    assert main(["schedule", PLANT, "--gears", "1", "--rpm", "1500", "--no-compare",
+                 "--precision", "float32"]) == 2
+    assert "--precision applies to the exported C code" in capsys.readouterr().err

@@ -209,3 +209,18 @@ def test_header_documents_design(tmp_path):
     assert "void ei_filter_init(ei_filter_state *s, double u0);" in header
     assert "double ei_filter_step(ei_filter_state *s, double u);" in header
     assert '#include "ei_filter.h"' in source
+
+
+def test_design_cli_exports_float32_c(tmp_path, capsys):
+    import stat
+
+    from throttlectl.cli.main import main
+
+    out = tmp_path / "d"
+    assert main(["design", "notch_auto", "--export", "--precision", "float32",
+                 "-o", str(out)]) == 0
+    assert "(float32 C)" in capsys.readouterr().out
+    header = next(out.glob("*.h")).read_text()
+    assert "Precision: float32" in header and "double" not in header
+    assert {stat.S_IMODE(p.stat().st_mode) for p in out.iterdir()
+            if p.suffix in (".h", ".c", ".json")} == {0o644}

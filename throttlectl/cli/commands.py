@@ -223,7 +223,27 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
                         "JSON and C (default: ./throttlectl-design)")
     p.add_argument("--export", action="store_true",
                    help="also write <name>.json, <name>.h and <name>.c for an ECU")
+    add_precision_argument(p)
     p.add_argument("--json", action="store_true", help="print the coefficients as JSON")
+
+
+def add_precision_argument(p: argparse.ArgumentParser) -> None:
+    """``--precision float64|float32`` of every C export (:mod:`throttlectl.strategies.
+    c_precision`): the same option for filters, calibration maps and any later exporter."""
+    from throttlectl.strategies.c_precision import PRECISIONS
+
+    p.add_argument("--precision", choices=list(PRECISIONS), default=None,
+                   help="floating-point type of the exported C code: float64 (double, the "
+                        "default) or float32 (float); needs --export")
+
+
+def export_precision(args) -> str:
+    """The ``--precision`` of ``args`` (default float64); an error without ``--export``."""
+    from throttlectl.errors import SimulationError
+
+    if args.precision is not None and not args.export:
+        raise SimulationError("--precision applies to the exported C code: add --export")
+    return args.precision or "float64"
 
 
 def run_design(args):
@@ -240,6 +260,7 @@ def run_design(args):
     if not hasattr(strategy, "sos"):
         raise ControllerFileError(args.controller, "type", "is not a linear filter: only linear "
                                   "filters have coefficients, Bode plots and exports")
+    precision = export_precision(args)
     design = design_record(prepared.design)
     record = export.filter_to_dict(strategy, design)
     safe = "".join(c if c.isalnum() else "_" for c in strategy.name) or "filter"
@@ -248,7 +269,7 @@ def run_design(args):
         filter_plots.pole_zero_plot(strategy, tmp / "pole_zero.png")
         if args.export:
             export.export_json(strategy, tmp / f"{safe}.json", design)
-            export.export_c(strategy, tmp, safe, design)
+            export.export_c(strategy, tmp, safe, design, precision)
     if args.json:
         return record
     lines = [f"{strategy.name}: sample time {strategy.sample_time_s:g} s, DC gain "
@@ -263,7 +284,8 @@ def run_design(args):
     for s in record["sections"]:
         lines.append("  " + " ".join(f"{c:+.12e}" for c in s[:3]) + "  /  "
                      + " ".join(f"{c:+.12e}" for c in s[3:]))
-    written = "bode.png, pole_zero.png" + (f", {safe}.json, {safe}.h, {safe}.c" if args.export else "")
+    written = "bode.png, pole_zero.png" + (f", {safe}.json, {safe}.h, {safe}.c ({precision} C)"
+                                           if args.export else "")
     lines.append(f"written: {args.out}/ ({written})")
     return "\n".join(lines)
 

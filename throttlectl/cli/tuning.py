@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from throttlectl.cli.commands import DEFAULT_PLANT, add_torque_path_argument
+from throttlectl.cli.commands import (DEFAULT_PLANT, add_precision_argument,
+                                      add_torque_path_argument, export_precision)
 from throttlectl.errors import SimulationError
 
 
@@ -202,16 +203,19 @@ def add_schedule_arguments(p: argparse.ArgumentParser) -> None:
                    help="also write the scheduled parameters as gear x engine-speed calibration "
                         "maps, <family>_schedule.dcm (DCM format) and <family>_schedule.h/.c "
                         "(C look-up tables), into --out")
+    add_precision_argument(p)
 
 
 def run_schedule(args):
     """Schedule a notch or shaper over gear and engine speed; compare with a fixed design."""
     from throttlectl.plant.spec import load_plant_spec
     from throttlectl.studies.fixed_vs_scheduled import default_manoeuvre, fixed_vs_scheduled
+    from throttlectl.strategies.c_precision import using_precision
     from throttlectl.studies.scheduling import save_schedule, schedule
 
     if args.export and not args.out:
         raise SimulationError("--export writes files: give the folder with --out DIR")
+    precision = export_precision(args)
     spec = load_plant_spec(args.plant)
     gears = _split(args.gears, "--gears", int) if args.gears is not None else None
     rpms = _split(args.rpm, "--rpm", float)
@@ -227,7 +231,8 @@ def run_schedule(args):
     if args.no_compare:
         sched = schedule(spec, args.family, gears, rpms, options)
         if args.out:
-            save_schedule(sched, args.out, export=args.export)
+            with using_precision(precision):  # reaches the C export inside save_schedule
+                save_schedule(sched, args.out, export=args.export)
         if args.json:
             return sched.to_json()
         return "\n".join([sched.table(), "", sched.modes.table()]
@@ -241,7 +246,8 @@ def run_schedule(args):
                                     settings=_settings(args), comfort=args.comfort,
                                     options=options)
     if args.out:
-        comparison.save(args.out, export=args.export)
+        with using_precision(precision):
+            comparison.save(args.out, export=args.export)
     if args.json:
         return comparison.to_json()
     lines = [comparison.schedule.table(), "", comparison.table(), "",

@@ -24,8 +24,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from throttlectl.errors import OutputError, ThrottlectlError
 
 EXPORT_MODE = 0o644
@@ -59,6 +57,8 @@ class CPrecision:
 
     def round(self, x: float) -> float:
         """``x`` rounded to this precision (as a Python float)."""
+        import numpy as np
+
         return float(np.float32(x)) if self.name == "float32" else float(x)
 
     def literal(self, x: float, what: str = "coefficient") -> str:
@@ -72,6 +72,8 @@ class CPrecision:
         if not math.isfinite(x):
             raise PrecisionError(f"{what}: non-finite value {x!r}")
         if self.name == "float32":
+            import numpy as np  # only here: the CLI's parser imports this module
+
             with np.errstate(over="ignore"):
                 v = np.float32(x)
             if not np.isfinite(v):
