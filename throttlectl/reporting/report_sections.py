@@ -162,7 +162,10 @@ def spectrum_block(sec: Section, point, comparison, figs: Path) -> None:
                "with ISO 2631-1 Wd (applied to the time signal before the transform; the top "
                "row draws |Wd|), trend removed, Hann window, amplitude-corrected; resolution "
                f"{res:.2f} Hz (1 / window length). The vertical line marks the first mode"
-               + (f" ({f1:.2f} Hz)." if f1 is not None else "."))
+               + (f" ({f1:.2f} Hz)" if f1 is not None else "") + ". The hump below 2 Hz is "
+               "the weighted step to the new acceleration (the response itself, alike for every "
+               "strategy); the shuffle shows at the first mode. Strategies with equal runs draw "
+               "on top of each other.")
     if missing:
         sec.note("No spectrum (no finite seat acceleration over a tip-in): "
                  + ", ".join(missing))
