@@ -82,11 +82,12 @@ class TerminalProgress:
         self._started = False
 
     def stage(self, name: str) -> None:
-        if self._started:
-            self.bar.update(1)  # the previous stage is done
-        self._started = True
         self.name = name
-        self.bar.set_postfix_str(name)
+        self.bar.set_postfix_str(name, refresh=False)
+        if self._started:
+            self.bar.n += 1  # the previous stage is done; drawn with the new name at once
+        self._started = True
+        self.bar.refresh()
 
     def count(self, done: int, total: int, unit: str) -> None:
         self.bar.set_postfix_str(f"{self.name} {done}/{total} {unit}")
