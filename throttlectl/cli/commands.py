@@ -6,6 +6,7 @@ import argparse
 import math
 import sys
 
+from throttlectl.cli.precision import add_precision_argument, export_precision
 from throttlectl.errors import PlantFileError
 
 #: Default of the studies (compare, sweep, report, tune, pareto, schedule): the book's driveline
@@ -227,23 +228,6 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the coefficients as JSON")
 
 
-def add_precision_argument(p: argparse.ArgumentParser) -> None:
-    """``--precision float64|float32`` of every C export (:mod:`throttlectl.strategies.
-    c_precision`): the same option for filters, calibration maps and any later exporter."""
-    from throttlectl.strategies.c_precision import PRECISIONS
-
-    p.add_argument("--precision", choices=list(PRECISIONS), default=None,
-                   help="floating-point type of the exported C code: float64 (double, the "
-                        "default) or float32 (float); needs --export")
-
-
-def export_precision(args) -> str:
-    """The ``--precision`` of ``args`` (default float64); an error without ``--export``."""
-    from throttlectl.errors import SimulationError
-
-    if args.precision is not None and not args.export:
-        raise SimulationError("--precision applies to the exported C code: add --export")
-    return args.precision or "float64"
 
 
 def run_design(args):

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from throttlectl.cli.commands import (DEFAULT_PLANT, add_precision_argument,
-                                      add_torque_path_argument, export_precision)
+from throttlectl.cli.commands import DEFAULT_PLANT, add_torque_path_argument
+from throttlectl.cli.precision import add_precision_argument, export_precision
 from throttlectl.errors import SimulationError
 
 
