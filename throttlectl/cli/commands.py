@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import time
 from pathlib import Path
 
+from throttlectl.cli.precision import add_precision_argument, export_precision
 from throttlectl.errors import PlantFileError
 
 #: Default of the studies (compare, sweep, report, tune, pareto, schedule): the book's driveline
@@ -227,10 +227,10 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
                    help="also write <name>.json, <name>.h and <name>.c for an ECU; for a feedback "
                         "strategy (active damping, LQG, MPC) its embedded C (README, "
                         "'Embedded C')")
-    p.add_argument("--precision", choices=("float64", "float32"), default="float64",
-                   help="arithmetic of a feedback strategy's exported C (default float64; "
-                        "-DTHROTTLECTL_FLOAT32 switches a float64 export too)")
+    add_precision_argument(p)
     p.add_argument("--json", action="store_true", help="print the coefficients as JSON")
+
+
 
 
 def run_design(args):
@@ -251,6 +251,7 @@ def run_design(args):
     if not hasattr(strategy, "sos"):
         raise ControllerFileError(args.controller, "type", "is not a linear filter: only linear "
                                   "filters have coefficients, Bode plots and exports")
+    precision = export_precision(args)
     design = design_record(prepared.design)
     record = export.filter_to_dict(strategy, design)
     safe = "".join(c if c.isalnum() else "_" for c in strategy.name) or "filter"
@@ -259,7 +260,7 @@ def run_design(args):
         filter_plots.pole_zero_plot(strategy, tmp / "pole_zero.png")
         if args.export:
             export.export_json(strategy, tmp / f"{safe}.json", design)
-            export.export_c(strategy, tmp, safe, design)
+            export.export_c(strategy, tmp, safe, design, precision)
     if args.json:
         return record
     lines = [f"{strategy.name}: sample time {strategy.sample_time_s:g} s, DC gain "
@@ -274,7 +275,8 @@ def run_design(args):
     for s in record["sections"]:
         lines.append("  " + " ".join(f"{c:+.12e}" for c in s[:3]) + "  /  "
                      + " ".join(f"{c:+.12e}" for c in s[3:]))
-    written = "bode.png, pole_zero.png" + (f", {safe}.json, {safe}.h, {safe}.c" if args.export else "")
+    written = "bode.png, pole_zero.png" + (f", {safe}.json, {safe}.h, {safe}.c ({precision} C)"
+                                           if args.export else "")
     lines.append(f"written: {args.out}/ ({written})")
     return "\n".join(lines)
 
@@ -292,16 +294,17 @@ def _export_feedback(args, prepared, design: dict):
                                   "embedded C")
     stem = "".join(c if c.isalnum() else "_" for c in Path(str(args.controller)).stem)
     prefix = stem if stem[:1].isalpha() else f"c_{stem}"
+    precision = export_precision(args)
     with atomic_directory(args.out) as tmp:
-        written = embedded.export_strategy(strategy, tmp, prefix, design, args.precision)
+        written = embedded.export_strategy(strategy, tmp, prefix, design, precision)
     names = sorted(str(p.relative_to(tmp)) for p in written)
     ours = [n for n in names if not n.startswith("osqp/")]
     extra = f" and OSQP's generated solver ({len(names) - len(ours)} files under osqp/)" \
         if len(ours) < len(names) else ""
     if args.json:
-        return {"strategy": strategy.name, "prefix": prefix, "precision": args.precision,
+        return {"strategy": strategy.name, "prefix": prefix, "precision": precision,
                 "files": names, "design": design}
-    return (f"{strategy.name}: embedded C ({args.precision}), sample time "
+    return (f"{strategy.name}: embedded C ({precision}), sample time "
             f"{strategy.sample_time_s:g} s, designed on {design['plant']} gear {design['gear']}"
             f"\nwritten: {args.out}/ ({', '.join(ours)}{extra})")
 
@@ -390,12 +393,13 @@ def add_report_arguments(p: argparse.ArgumentParser) -> None:
 def run_report(args):
     """Write the HTML strategy report (the main job).
 
-    Progress: on a terminal a bar counting the stages; otherwise one line per stage on stderr
-    (``report: [3/10] loop margins (previous stage 4.2 s)``), so that a log shows where the time
-    goes."""
-    from throttlectl.reporting.report import build_report, stage_names
+    Progress (:mod:`throttlectl.reporting.progress`): on a terminal a bar over the stages with
+    the count of the work inside the long ones (``gear x speed maps 23/60 cases``); otherwise
+    lines on stderr, one per stage (``report: [3/10] loop margins (previous stage 4.2 s)``) and at
+    most four more inside a counted stage, so that a log shows where the time goes."""
     from throttlectl.plant.spec import load_plant_spec
-    from throttlectl.reporting.report import nonlinear_variant
+    from throttlectl.reporting.progress import LogProgress, TerminalProgress
+    from throttlectl.reporting.report import build_report, nonlinear_variant, stage_names
 
     strategies = ([c.strip() for c in args.controllers.split(",") if c.strip()]
                   if args.controllers else None)
@@ -403,29 +407,15 @@ def run_report(args):
     stages = stage_names(bool(spec.gearbox_ratios), nonlinear_variant(spec)[0] is not None,
                          args.notebooks)
     command = ["throttlectl", *getattr(args, "argv", sys.argv[1:])]
+
+    def build(progress):
+        return build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
+                            args.executor, progress, args.max_response_time,
+                            args.robustness_samples, command)
+
     if sys.stderr.isatty():
-        with progress_bar(len(stages), "report") as bar:
-            bar.unit = "stage"
-
-            def progress(label):
-                bar.set_postfix_str(label)
-                bar.update(1)
-
-            out = build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
-                               args.executor, progress, args.max_response_time,
-                               args.robustness_samples, command)
+        with TerminalProgress(len(stages)) as progress:
+            out = build(progress)
     else:
-        clock = {"t": time.perf_counter(), "n": 0}
-
-        def progress(label):
-            now = time.perf_counter()
-            clock["n"] += 1
-            previous = (f" (previous stage {now - clock['t']:.1f} s)" if clock["n"] > 1 else "")
-            print(f"report: [{clock['n']}/{len(stages)}] {label}{previous}", file=sys.stderr,
-                  flush=True)
-            clock["t"] = now
-
-        out = build_report(args.plant, args.out, strategies, args.sweep_rpm, args.notebooks,
-                           args.executor, progress, args.max_response_time,
-                           args.robustness_samples, command)
+        out = build(LogProgress(len(stages)))
     return f"report written: {out}/index.html"

@@ -44,8 +44,10 @@ def plant_section(spec, figs: Path, no_nonlinear: str | None) -> tuple[Section, 
     sec.heading("Parameters")
     sec.table(["field", "value", "unit", "provenance"], parameter_rows(spec),
               f"Plant file {Path(spec.path).name}: every number, its unit and where it comes "
-              "from ('source': the file's source above; 'typical' / 'assumed': marked so in the "
-              "file's notes)")
+              "from: the mark (typical, assumed, back-computed, measured, estimated) the plant "
+              "file gives that value in its notes or in a comment beside it, else 'source' (the "
+              "file's source above; 'source of BASE.toml': inherited through extends, that "
+              "file's source)")
     sec.heading("Modes")
     analysis = linear.modes()
     rows, classes = [], []
@@ -134,8 +136,39 @@ def strategies_section(spec, comparison, point, figs: Path, comfort: str) -> Sec
     sec.heading("Time histories")
     sec.figure(plot_time_histories(comparison.results, comparison.names, figs / "histories.png"),
                "Engine torque and seat acceleration; no filter (grey, dotted) in every row")
+    spectrum_block(sec, point, comparison, figs)
     frequency_response_blocks(sec, point, comparison, figs)
     return sec
+
+
+def spectrum_block(sec: Section, point, comparison, figs: Path) -> None:
+    """The seat acceleration's ISO 2631-1 Wd-weighted amplitude spectrum over each strategy's
+    tip-in (:mod:`throttlectl.reporting.spectrum`), the first mode marked."""
+    from throttlectl.reporting.spectrum import tip_in_spectrum
+    from throttlectl.reporting.spectrum_plots import plot_seat_spectra
+
+    spectra = {n: tip_in_spectrum(r) for n, r in zip(comparison.names, comparison.results)}
+    missing = [n for n, s in spectra.items() if s is None]
+    drawn = [s for s in spectra.values() if s is not None]
+    sec.heading("Seat-acceleration spectrum")
+    if not drawn:
+        sec.note("No run has a finite seat acceleration over a tip-in: no spectrum.")
+        return
+    mode = point.design.modes().shuffle_mode
+    f1 = mode.damped_frequency_hz if mode is not None else None
+    res = max(s.resolution_hz for s in drawn)
+    sec.figure(plot_seat_spectra(spectra, comparison.names, f1, figs / "seat_spectrum.png"),
+               "Amplitude spectrum of the seat acceleration from tip-in to tip-out, weighted "
+               "with ISO 2631-1 Wd (applied to the time signal before the transform; the top "
+               "row draws |Wd|), trend removed, Hann window, amplitude-corrected; resolution "
+               f"{res:.2f} Hz (1 / window length). The vertical line marks the first mode"
+               + (f" ({f1:.2f} Hz)" if f1 is not None else "") + ". The hump below 2 Hz is "
+               "the weighted step to the new acceleration (the response itself, alike for every "
+               "strategy); the shuffle shows at the first mode. Strategies with equal runs draw "
+               "on top of each other.")
+    if missing:
+        sec.note("No spectrum (no finite seat acceleration over a tip-in): "
+                 + ", ".join(missing))
 
 
 def tradeoff_blocks(sec: Section, spec, comparison, figs: Path, comfort: str) -> None:
@@ -194,7 +227,10 @@ def margins_section(spec, comparison) -> Section:
 
 
 def robustness_section(spec, names, samples: int, seed: int, executor: str, figs: Path,
-                       comfort: str, progress=None):
+                       comfort: str, counter=None):
+    """The robustness study's summary; ``counter(total, unit, per_tick)`` (optional, as
+    :meth:`throttlectl.reporting.report.Stages.counter`) gives its progress callback, counting
+    runs (varied plants x strategies)."""
     from throttlectl.reporting.robustness_plots import plot_robustness
     from throttlectl.studies.robustness import robustness
 
@@ -203,6 +239,9 @@ def robustness_section(spec, names, samples: int, seed: int, executor: str, figs
     if not chosen:
         sec.note("None of the main strategies is among those compared.")
         return sec, None
+    # one item of the study is a varied plant, run with every chosen strategy
+    progress = (counter(samples * len(chosen), "runs", len(chosen))
+                if counter is not None else None)
     study = robustness(spec, chosen, samples=samples, seed=seed, comfort=comfort,
                        executor=executor, progress=progress)
     meta = study.metadata
@@ -231,7 +270,10 @@ def robustness_section(spec, names, samples: int, seed: int, executor: str, figs
     return sec, study
 
 
-def maps_section(spec, names, rpms, executor, figs: Path, comfort: str) -> Section | None:
+def maps_section(spec, names, rpms, executor, figs: Path, comfort: str,
+                 counter=None) -> Section | None:
+    """First mode per gear and speed, the sweep's heat maps; ``counter`` as in
+    :func:`robustness_section` (counting cases)."""
     from throttlectl.reporting.plots import plot_sweep_heatmaps
     from throttlectl.studies.modemap import first_mode_map
     from throttlectl.studies.sweep import sweep
@@ -248,7 +290,9 @@ def maps_section(spec, names, rpms, executor, figs: Path, comfort: str) -> Secti
                "First-mode frequency and damping versus gear and engine speed")
     chosen = [s for s in SWEEP_STRATEGIES if s in names]
     gears = list(range(1, len(spec.gearbox_ratios) + 1))
-    result = sweep(spec.path, chosen, gears, list(rpms), executor=executor)
+    progress = (counter(len(chosen) * len(gears) * len(rpms), "cases")
+                if counter is not None else None)
+    result = sweep(spec.path, chosen, gears, list(rpms), executor=executor, progress=progress)
     sec.text("Tip-in held 1.5 s then released, from steady running at each gear and engine speed, "
              "through the plant's own torque path evaluated at each speed. 'auto' filters are "
              "designed on each case's first mode (scheduled), feedback on each case's plant.")

@@ -24,11 +24,11 @@ import numpy as np
 
 from throttlectl.errors import ControllerFileError
 from throttlectl.io.atomic import atomic_write_text
+# one definition of the precisions and the exported files' mode for every C export
+from throttlectl.strategies.c_precision import EXPORT_MODE as FILE_MODE, PRECISIONS
 
 EXPORT_SOURCE = "<embedded export>"
-PRECISIONS = ("float64", "float32")
 FLOAT32_MACRO = "THROTTLECTL_FLOAT32"
-FILE_MODE = 0o644
 
 
 def check_prefix(prefix: str) -> str:
