@@ -1,9 +1,11 @@
 """The nonlinear "truth" plant behind the simulation interface (:mod:`throttlectl.sim.stepping`).
 
 Integration: classical fixed-step RK4 on the CasADi expression of the equations
-(:mod:`.model`), ``N = ceil(output_step / max_step_s)`` steps per output step, unrolled into one
-CasADi function and mapped over the output steps of an ECU period with ``mapaccum``: one call
-from Python per ECU period. Why this and not an implicit or event-locating integrator:
+(:mod:`.model`), ``N = ceil(output_step / max_step_s)`` steps per output step, the output steps of
+an ECU period in one function (:mod:`.rk4`): one call from Python per ECU period. By default that
+function and the output map are compiled C (:mod:`.compiled`: generated once per plant, cached on
+disk), else CasADi's virtual machine runs them, with the same results. Why RK4 and not an
+implicit or event-locating integrator:
 
 - the equations are only mildly stiff: the fastest mode of Example 31.1 is 872 rad/s and the
   stuck clutch friction (pre-sliding spring) adds one near 1.6e3 rad/s; with the default
@@ -13,8 +15,8 @@ from Python per ECU period. Why this and not an implicit or event-locating integ
   elasto-plastic friction has no stick/slip switch and the backlash contact damping ramps in,
   so there is no discontinuity to locate and no chattering; kinks cost RK4 at most a local
   error of the size of the step at each crossing, which the convergence tests measure;
-- one compiled call per 10 ms keeps a 10 s run far under the 0.5 s budget, where a variable-step
-  CVODES call per ECU period pays its restart overhead 1000 times.
+- one call per 10 ms keeps a 10 s run at ~0.05 s compiled (~0.3 s interpreted), where a
+  variable-step CVODES call per ECU period pays its restart overhead 1000 times.
 """
 
 from __future__ import annotations
@@ -30,11 +32,14 @@ from throttlectl.errors import SimulationError
 from throttlectl.plant.driveline import Plant, build_plant
 from throttlectl.plant.spec import PlantSpec, load_plant_spec
 from throttlectl.sim.stepping import diverged, speed_measurements
+from throttlectl.plant.nonlinear import rk4
+from throttlectl.plant.nonlinear.compiled import Library, compile_functions
 from throttlectl.plant.nonlinear.model import Model, build_model
 from throttlectl.plant.nonlinear.rk4_stability import check_rk4_step
 from throttlectl.plant.nonlinear.spec import NonlinearSpec, parse_nonlinear
 
 FEATURES = ("elements", "tire", "engine_drag", "road_load")
+BACKENDS = ("compiled", "interpreted")
 
 
 @dataclass(frozen=True)
@@ -70,9 +75,25 @@ class NonlinearSimPlant:
         The linear plant of the same file and operating point (exposed as ``.plant``: the
         simulator reads torque limits and element names from it).
     nonlinear : NonlinearSpec
+    backend : {"compiled", "interpreted"}
+        How :meth:`prepare` evaluates the ECU periods and the outputs: compiled C (cached on disk,
+        :mod:`.compiled`; falls back to interpreted, with a notice, without a C compiler) or
+        CasADi's virtual machine. The same arithmetic either way.
+
+    Attributes
+    ----------
+    backend_used : str or None
+        What the last :meth:`prepare` chose.
+    library : Library or None
+        The compiled library of the last :meth:`prepare` (its cache path, key, build time).
     """
 
-    def __init__(self, plant: Plant, nonlinear: NonlinearSpec):
+    def __init__(self, plant: Plant, nonlinear: NonlinearSpec, backend: str = "compiled"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
+        self.backend = backend
+        self.backend_used: str | None = None
+        self.library: Library | None = None
         self.plant = plant
         self.nonlinear = nonlinear
         self.name = plant.name
@@ -87,7 +108,7 @@ class NonlinearSimPlant:
         self._vehicle_index = self.state_names.index(f"{v}_speed_radps") if v else None
         wheels = plant.wheel_nodes or ((v,) if v else ())
         self._wheel_indices = [self.state_names.index(f"{w}_speed_radps") for w in wheels]
-        self._block = None
+        self._stepping: _Stepping | None = None
         self._substeps = None
         self._constant_drag = 0.0
         self._jac = None
@@ -103,16 +124,45 @@ class NonlinearSimPlant:
         return max(1, math.ceil(output_step_s / self.nonlinear.max_step_s - 1e-9))
 
     def prepare(self, output_step_s: float, substeps: int) -> None:
-        """Build the RK4 map of one ECU period (``substeps`` output steps); cached per setting."""
-        key = (output_step_s, substeps)
+        """Build (or load compiled) the RK4 function of one ECU period (``substeps`` output
+        steps) and the output map; cached per setting on the plant (and on disk, compiled)."""
+        key = (output_step_s, substeps, self.backend)
         cache = self.__dict__.setdefault("_block_cache", {})
         if key not in cache:
-            cache[key] = rk4_block(self.model.rhs, self.n_states, output_step_s,
-                                   self.internal_steps(output_step_s), substeps,
-                                   limits=self.model.internal_limits)
-        self._block = cache[key]
+            cache[key] = self._build_stepping(output_step_s, substeps)
+        self._stepping = cache[key]
+        self.backend_used = self._stepping.backend
+        self.library = self._stepping.library
         self._substeps = substeps
         self._output_step_s = output_step_s
+
+    def _build_stepping(self, output_step_s: float, substeps: int) -> "_Stepping":
+        n, internal = self.n_states, self.internal_steps(output_step_s)
+        step = rk4.rk4_step(self.model.rhs, n, output_step_s / internal,
+                            self.model.internal_limits)
+        outputs = rk4.outputs_chunk(self.model.outputs)
+        library = None
+        if self.backend == "compiled":
+            library = compile_functions([rk4.period_function(step, n, internal, substeps),
+                                         outputs], f"the nonlinear plant {self.name}")
+        if library is not None:
+            period = library.functions[rk4.PERIOD_NAME]
+            outputs = library.functions[rk4.OUTPUTS_NAME]
+        else:
+            period = rk4.interpreted_period(step, n, internal, substeps)
+        chunk, ny = rk4.OUTPUT_CHUNK, len(self.output_names)
+        return _Stepping(
+            rk4.BufferedCall(period, [(n,), (substeps,), (1,), (1,)], [(substeps, n)]),
+            rk4.BufferedCall(outputs, [(chunk, n), (chunk, 2), (1,)], [(chunk, ny)]),
+            "compiled" if library is not None else "interpreted", library)
+
+    def __getstate__(self):
+        # The buffered calls hold raw pointers: a copy (or pickle) prepares afresh.
+        state = dict(self.__dict__)
+        state.pop("_block_cache", None)
+        state.pop("_outputs_vm", None)
+        state["_stepping"] = None
+        return state
 
     # ---- steady and loaded points ----------------------------------------------------------
     def drag_torque(self, state: np.ndarray) -> float:
@@ -248,12 +298,16 @@ class NonlinearSimPlant:
     # ---- stepping ----------------------------------------------------------------------------
     def advance(self, state: np.ndarray, engine_torque: np.ndarray) -> np.ndarray:
         """States after each output step of one ECU period, shape ``(substeps, n_states)``."""
-        if self._block is None:
+        if self._stepping is None:
             raise SimulationError("prepare() must be called before advance()")
-        drag = self.drag_torque(state)
-        out = self._block(state, np.asarray(engine_torque, float).reshape(1, -1), drag,
-                          self._internal_drag)
-        states = np.array(out).T
+        call = self._stepping.period
+        x, ue, ud, p = call.args
+        x[:] = state
+        ue[:] = engine_torque
+        ud[0] = self.drag_torque(state)
+        p[0] = self._internal_drag
+        call()
+        states = call.results[0].copy()
         if not np.isfinite(states[-1]).all():
             raise diverged(self, state)
         return states
@@ -279,8 +333,18 @@ class NonlinearSimPlant:
             drag = self.plant.derived.drag(states[starts, self._vehicle_index])
         else:
             drag = np.full(n, self.drag_torque(states[0]))
-        y = np.array(self.model.outputs.map(n)(states.T, np.vstack([engine_torque, drag]),
-                                               self._internal_drag))
+        if self._stepping is not None:
+            call = self._stepping.outputs
+        else:                                   # not prepared: the interpreted output map
+            call = self.__dict__.get("_outputs_vm")
+            if call is None:
+                call = self._outputs_vm = rk4.BufferedCall(
+                    rk4.outputs_chunk(self.model.outputs),
+                    [(rk4.OUTPUT_CHUNK, self.n_states), (rk4.OUTPUT_CHUNK, 2), (1,)],
+                    [(rk4.OUTPUT_CHUNK, len(self.output_names))])
+        y = rk4.evaluate_outputs(call, states,
+                                 np.column_stack([engine_torque, drag]), self._internal_drag,
+                                 len(self.output_names))
         out = {name: y[i] for i, name in enumerate(self.output_names)}
         wheel = [states[:, i] for i in self._wheel_indices]
         out["wheel_speed_radps"] = np.mean(wheel, axis=0) if wheel else np.full(n, np.nan)
@@ -288,38 +352,14 @@ class NonlinearSimPlant:
         return out
 
 
-def rk4_block(rhs: ca.Function, n: int, output_step_s: float, internal: int,
-              substeps: int, limits: ca.Function | None = None) -> ca.Function:
-    """One ECU period of ``substeps`` output steps, each ``internal`` classical RK4 steps.
+@dataclass
+class _Stepping:
+    """The prepared calls of one (output step, substeps) setting."""
 
-    ``limits(x)`` gives bounds ``b`` of the last states (the friction states): after each RK4
-    step they are projected onto ``[-b, b]`` (:func:`.elements.elastoplastic_rate`).
-
-    Returns a function ``(x0, engine_torque[1 x substeps], drag, p) -> X[n x substeps]``, the
-    state after each output step, the engine torque held over each.
-    """
-    n_lim = limits.size1_out(0) if limits is not None else 0
-    x = ca.SX.sym("x", n)
-    ue = ca.SX.sym("ue")
-    ud = ca.SX.sym("ud")
-    p = ca.SX.sym("p")
-    u = ca.vertcat(ue, ud)
-    h = output_step_s / internal
-    k1 = rhs(x, u, p)
-    k2 = rhs(x + 0.5 * h * k1, u, p)
-    k3 = rhs(x + 0.5 * h * k2, u, p)
-    k4 = rhs(x + h * k3, u, p)
-    xk = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-    if n_lim:
-        b = limits(xk)
-        xk = ca.vertcat(xk[:n - n_lim], ca.fmin(ca.fmax(xk[n - n_lim:], -b), b))
-    one = ca.Function("rk4_step", [x, ue, ud, p], [xk])
-    # fold (not an unrolled graph): measured 1.6x faster for 8 steps, the graph stays in cache.
-    fold = one.fold(internal)
-    step = ca.Function("output_step", [x, ue, ud, p],
-                       [fold(x, ca.repmat(ue, 1, internal), ca.repmat(ud, 1, internal),
-                             ca.repmat(p, 1, internal))])
-    return step.mapaccum("block", substeps)
+    period: rk4.BufferedCall      # (x0, engine torque per output step, drag, p) -> states
+    outputs: rk4.BufferedCall     # chunked output map
+    backend: str
+    library: Library | None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -327,7 +367,8 @@ def build_nonlinear_plant(spec: PlantSpec, gear: int | None = None,
                           engine_speed_rpm: float | None = None, *,
                           switch_off: str | tuple[str, ...] = (),
                           road_load: str | None = None,
-                          max_step_s: float | None = None) -> NonlinearSimPlant:
+                          max_step_s: float | None = None,
+                          backend: str = "compiled") -> NonlinearSimPlant:
     """The nonlinear truth plant of a plant file at an operating point.
 
     Parameters
@@ -343,6 +384,8 @@ def build_nonlinear_plant(spec: PlantSpec, gear: int | None = None,
         Overrides ``nonlinear.road_load``.
     max_step_s : float, optional
         Overrides ``nonlinear.max_step_s`` (the largest RK4 step) [s].
+    backend : {"compiled", "interpreted"}
+        See :class:`NonlinearSimPlant`.
     """
     from dataclasses import replace
 
@@ -373,7 +416,7 @@ def build_nonlinear_plant(spec: PlantSpec, gear: int | None = None,
         nl = replace(nl, max_step_s=max_step_s)
     plant = build_plant(spec, gear=gear, engine_speed_rpm=engine_speed_rpm)
     check_rk4_step(plant, nl)
-    return NonlinearSimPlant(plant, nl)
+    return NonlinearSimPlant(plant, nl, backend=backend)
 
 
 def load_nonlinear_plant(path_or_name: str | Path, gear: int | None = None,
