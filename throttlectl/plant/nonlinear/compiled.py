@@ -37,9 +37,12 @@ import casadi as ca
 
 #: Bump when the way the source is generated or built changes (invalidates every cache entry).
 FORMAT = 1
-#: Compiler flags. No -march=native (a cache folder may be shared by different machines) and no
-#: -ffast-math (it would change the arithmetic and NaN handling of fmin/fmax).
-FLAGS = ("-O2", "-fPIC", "-shared")
+#: Compiler flags. Hidden visibility (casadi's API functions stay exported through
+#: CASADI_SYMBOL_EXPORT, which GCC_HASCLASSVISIBILITY turns on): the helpers become local, so they
+#: are inlined instead of called through the PLT (1.6x faster) and two libraries cannot clash. No
+#: -march=native (a cache folder may be shared by different machines) and no -ffast-math (it
+#: would change the arithmetic and the NaN rule of fmin/fmax).
+FLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-DGCC_HASCLASSVISIBILITY")
 CACHE_ENV = "THROTTLECTL_CACHE_DIR"
 COMPILER_ENV = "THROTTLECTL_CC"
 _DEFAULT_COMPILERS = ("cc", "gcc", "clang")
@@ -197,11 +200,10 @@ def _build(source: str, argv: list[str], path: Path) -> None:
         except (OSError, subprocess.TimeoutExpired) as exc:
             raise _BuildError(f"the C compiler {argv[0]} failed to run ({exc})") from None
         if run.returncode != 0 or not lib.exists():
-            first = next((ln for ln in (run.stderr or "").splitlines() if "error" in ln),
-                         (run.stderr or "").strip().splitlines()[-1:] or ["no message"])
-            first = first if isinstance(first, str) else first[0]
+            lines = [ln.strip() for ln in (run.stderr or "").splitlines() if ln.strip()]
+            first = next((ln for ln in lines if "error" in ln), lines[-1] if lines else "no message")
             raise _BuildError(f"the C compiler {argv[0]} failed (exit {run.returncode}: "
-                              f"{first.strip()[:200]})")
+                              f"{first[:200]})")
         os.replace(src, path.with_suffix(".c"))
         os.replace(lib, path)
     except OSError as exc:

@@ -308,7 +308,8 @@ class NonlinearSimPlant:
         p[0] = self._internal_drag
         call()
         states = call.results[0].copy()
-        if not np.isfinite(states[-1]).all():
+        last = states[-1]
+        if not math.isfinite(last.dot(last)):    # NaN or inf (or |x| > 1e154): diverged
             raise diverged(self, state)
         return states
 
