@@ -21,8 +21,12 @@ arguments and results to and from ``DM``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
+
+from throttlectl.plant.nonlinear.compiled import Library, compile_functions
 
 #: Names of the generated functions (the symbols of the compiled library).
 PERIOD_NAME = "throttlectl_rk4_period"
@@ -157,3 +161,50 @@ def evaluate_outputs(call: BufferedCall, states: np.ndarray, inputs: np.ndarray,
         call.rebind_results([Y[lo:lo + chunk]])
         call()
     return np.ascontiguousarray(Y[:samples].T)
+
+
+def output_call(outputs: ca.Function, n: int, n_outputs: int) -> BufferedCall:
+    """A buffered call of a chunked output map (:func:`outputs_chunk`)."""
+    k = OUTPUT_CHUNK
+    return BufferedCall(outputs, [(k, n), (k, 2), (1,)], [(k, n_outputs)])
+
+
+@dataclass
+class Stepping:
+    """The prepared calls of one plant and (output step, substeps) setting.
+
+    Attributes
+    ----------
+    period : BufferedCall
+        ``(x0, engine torque per output step, drag, p) -> states after each output step``.
+    outputs : BufferedCall
+        The chunked output map.
+    backend : {"compiled", "interpreted"}
+    library : Library or None
+        The compiled library (None when interpreted).
+    """
+
+    period: BufferedCall
+    outputs: BufferedCall
+    backend: str
+    library: Library | None
+
+
+def build_stepping(model, output_step_s: float, internal: int, substeps: int, *,
+                   compiled: bool = True, what: str = "the nonlinear plant") -> Stepping:
+    """The ECU-period and output calls of ``model`` (:class:`.model.Model`): compiled C when
+    ``compiled`` and a compiler works (:func:`.compiled.compile_functions`), else interpreted."""
+    n, ny = model.rhs.size1_in(0), model.outputs.size1_out(0)
+    step = rk4_step(model.rhs, n, output_step_s / internal, model.internal_limits)
+    outputs = outputs_chunk(model.outputs)
+    library = None
+    if compiled:
+        library = compile_functions([period_function(step, n, internal, substeps), outputs], what)
+    if library is not None:
+        period = library.functions[PERIOD_NAME]
+        outputs = library.functions[OUTPUTS_NAME]
+    else:
+        period = interpreted_period(step, n, internal, substeps)
+    return Stepping(BufferedCall(period, [(n,), (substeps,), (1,), (1,)], [(substeps, n)]),
+                    output_call(outputs, n, ny),
+                    "compiled" if library is not None else "interpreted", library)

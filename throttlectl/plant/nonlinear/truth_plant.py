@@ -33,7 +33,7 @@ from throttlectl.plant.driveline import Plant, build_plant
 from throttlectl.plant.spec import PlantSpec, load_plant_spec
 from throttlectl.sim.stepping import diverged, speed_measurements
 from throttlectl.plant.nonlinear import rk4
-from throttlectl.plant.nonlinear.compiled import Library, compile_functions
+from throttlectl.plant.nonlinear.compiled import Library
 from throttlectl.plant.nonlinear.model import Model, build_model
 from throttlectl.plant.nonlinear.rk4_stability import check_rk4_step
 from throttlectl.plant.nonlinear.spec import NonlinearSpec, parse_nonlinear
@@ -108,7 +108,7 @@ class NonlinearSimPlant:
         self._vehicle_index = self.state_names.index(f"{v}_speed_radps") if v else None
         wheels = plant.wheel_nodes or ((v,) if v else ())
         self._wheel_indices = [self.state_names.index(f"{w}_speed_radps") for w in wheels]
-        self._stepping: _Stepping | None = None
+        self._stepping: rk4.Stepping | None = None
         self._substeps = None
         self._constant_drag = 0.0
         self._jac = None
@@ -136,25 +136,10 @@ class NonlinearSimPlant:
         self._substeps = substeps
         self._output_step_s = output_step_s
 
-    def _build_stepping(self, output_step_s: float, substeps: int) -> "_Stepping":
-        n, internal = self.n_states, self.internal_steps(output_step_s)
-        step = rk4.rk4_step(self.model.rhs, n, output_step_s / internal,
-                            self.model.internal_limits)
-        outputs = rk4.outputs_chunk(self.model.outputs)
-        library = None
-        if self.backend == "compiled":
-            library = compile_functions([rk4.period_function(step, n, internal, substeps),
-                                         outputs], f"the nonlinear plant {self.name}")
-        if library is not None:
-            period = library.functions[rk4.PERIOD_NAME]
-            outputs = library.functions[rk4.OUTPUTS_NAME]
-        else:
-            period = rk4.interpreted_period(step, n, internal, substeps)
-        chunk, ny = rk4.OUTPUT_CHUNK, len(self.output_names)
-        return _Stepping(
-            rk4.BufferedCall(period, [(n,), (substeps,), (1,), (1,)], [(substeps, n)]),
-            rk4.BufferedCall(outputs, [(chunk, n), (chunk, 2), (1,)], [(chunk, ny)]),
-            "compiled" if library is not None else "interpreted", library)
+    def _build_stepping(self, output_step_s: float, substeps: int) -> rk4.Stepping:
+        return rk4.build_stepping(self.model, output_step_s, self.internal_steps(output_step_s),
+                                  substeps, compiled=self.backend == "compiled",
+                                  what=f"the nonlinear plant {self.name}")
 
     def __getstate__(self):
         # The buffered calls hold raw pointers: a copy (or pickle) prepares afresh.
@@ -339,10 +324,8 @@ class NonlinearSimPlant:
         else:                                   # not prepared: the interpreted output map
             call = self.__dict__.get("_outputs_vm")
             if call is None:
-                call = self._outputs_vm = rk4.BufferedCall(
-                    rk4.outputs_chunk(self.model.outputs),
-                    [(rk4.OUTPUT_CHUNK, self.n_states), (rk4.OUTPUT_CHUNK, 2), (1,)],
-                    [(rk4.OUTPUT_CHUNK, len(self.output_names))])
+                call = self._outputs_vm = rk4.output_call(rk4.outputs_chunk(self.model.outputs),
+                                                          self.n_states, len(self.output_names))
         y = rk4.evaluate_outputs(call, states,
                                  np.column_stack([engine_torque, drag]), self._internal_drag,
                                  len(self.output_names))
@@ -351,16 +334,6 @@ class NonlinearSimPlant:
         out["wheel_speed_radps"] = np.mean(wheel, axis=0) if wheel else np.full(n, np.nan)
         out["engine_speed_radps"] = out[f"{self.plant.engine_node}_speed_radps"]
         return out
-
-
-@dataclass
-class _Stepping:
-    """The prepared calls of one (output step, substeps) setting."""
-
-    period: rk4.BufferedCall      # (x0, engine torque per output step, drag, p) -> states
-    outputs: rk4.BufferedCall     # chunked output map
-    backend: str
-    library: Library | None
 
 
 # ---------------------------------------------------------------------------------------------
