@@ -162,7 +162,8 @@ def main() -> None:
                   f"{statistics.median(cpu[k]) * 1e3:7.1f} ms CPU")
         print(f"  compiled: {row['real_time_factor_median']}x real time (median wall), "
               f"{row['real_time_factor_cpu']}x by CPU time; interpreted / compiled "
-              f"{row['interpreted_over_compiled']}x, LSODA / compiled {row['lsoda_over_compiled']}x "
+              f"{row['interpreted_over_compiled']}x, "
+              f"LSODA / compiled {row['lsoda_over_compiled']}x "
               f"({evaluations} evaluations, engine speed within {lsoda_error_radps:.2g} rad/s)")
         print(f"  first build {prepare_s:.2f} s (compiler {compile_s:.2f} s), cached "
               f"{cached_prepare_s * 1e3:.0f} ms; compiled = interpreted to {same:.1g}")

@@ -201,7 +201,8 @@ def _build(source: str, argv: list[str], path: Path) -> None:
             raise _BuildError(f"the C compiler {argv[0]} failed to run ({exc})") from None
         if run.returncode != 0 or not lib.exists():
             lines = [ln.strip() for ln in (run.stderr or "").splitlines() if ln.strip()]
-            first = next((ln for ln in lines if "error" in ln), lines[-1] if lines else "no message")
+            last = lines[-1] if lines else "no message"
+            first = next((ln for ln in lines if "error" in ln), last)
             raise _BuildError(f"the C compiler {argv[0]} failed (exit {run.returncode}: "
                               f"{first[:200]})")
         os.replace(src, path.with_suffix(".c"))
