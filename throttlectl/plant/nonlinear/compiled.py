@@ -35,6 +35,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from throttlectl.errors import ThrottlectlError
+
 #: Bump when the way the source is generated or built changes (invalidates every cache entry).
 FORMAT = 1
 #: Compiler flags. Hidden visibility (casadi's API functions stay exported through
@@ -177,8 +179,8 @@ def _load(path: Path, names: list[str]) -> dict[str, ca.Function]:
     return {name: ca.external(name, str(path)) for name in names}
 
 
-class _BuildError(Exception):
-    pass
+class _BuildError(ThrottlectlError, RuntimeError):
+    """The library could not be built (caught here: the caller falls back to interpreting)."""
 
 
 def _build(source: str, argv: list[str], path: Path) -> None:

@@ -293,8 +293,7 @@ class NonlinearSimPlant:
         p[0] = self._internal_drag
         call()
         states = call.results[0].copy()
-        last = states[-1]
-        if not math.isfinite(last.dot(last)):    # NaN or inf (or |x| > 1e154): diverged
+        if not np.isfinite(states[-1]).all():
             raise diverged(self, state)
         return states
 
