@@ -222,3 +222,24 @@ def test_two_processes_building_at_once(fresh, tmp_path):
     assert lines[0][2] == lines[1][2]                  # the same states, bit for bit
     entries = sorted(p.name for p in (fresh / "nonlinear").iterdir())
     assert len(entries) == 2 and entries[0].endswith(".c") and entries[1].endswith(".so")
+
+
+def test_output_map_never_keeps_pointers_into_freed_arrays(fresh):
+    # signals() points the buffered output map at temporary arrays chunk by chunk; afterwards
+    # it must point at its own arrays again (a stale pointer wrote into freed memory: segfault).
+    import gc
+
+    plant = load_nonlinear_plant(PLANT)
+    res = simulate(plant, manoeuvre="ex31_1")
+    gc.collect()
+    call = plant._stepping.outputs
+    k = len(call.args[0])
+    torque = res.signals["engine_torque_Nm"][:k]
+    call.args[0][:] = res.states[:k]
+    call.args[1][:, 0] = torque
+    call.args[1][:, 1] = plant.drag_torque(res.states[0])
+    call.args[2][0] = plant._internal_drag
+    call()
+    y = plant.signals(res.states[:k], torque)
+    for i, name in enumerate(plant.output_names):
+        assert np.array_equal(call.results[0][:, i], y[name]), name

@@ -156,10 +156,15 @@ def evaluate_outputs(call: BufferedCall, states: np.ndarray, inputs: np.ndarray,
     U[samples:] = inputs[-1]
     Y = np.empty((padded, n_outputs))
     call.args[2][0] = p
-    for lo in range(0, padded, chunk):
-        call.rebind_args([X[lo:lo + chunk], U[lo:lo + chunk], call.args[2]])
-        call.rebind_results([Y[lo:lo + chunk]])
-        call()
+    try:
+        for lo in range(0, padded, chunk):
+            call.rebind_args([X[lo:lo + chunk], U[lo:lo + chunk], call.args[2]])
+            call.rebind_results([Y[lo:lo + chunk]])
+            call()
+    finally:
+        # Never leave the buffer pointing into these temporary arrays.
+        call.rebind_args(call.args)
+        call.rebind_results(call.results)
     return np.ascontiguousarray(Y[:samples].T)
 
 
