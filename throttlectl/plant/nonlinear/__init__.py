@@ -12,7 +12,9 @@ It runs behind the same simulation interface as the linear plant::
     result = simulate(load_nonlinear_plant("genta_ex31_1_nonlinear"), manoeuvre="ex31_1")
 
 :func:`linearise` gives the local linear model at a steady or loaded point; with every
-nonlinearity off it is the plant of Eq. 31.54.
+nonlinearity off it is the plant of Eq. 31.54. The integration (:mod:`.rk4`) runs as C compiled
+once per plant and cached on disk (:mod:`.compiled`), or in CasADi's virtual machine without a
+compiler (``backend="interpreted"``), with the same results.
 """
 
 from throttlectl.plant.nonlinear.linearise import linearise
