@@ -17,7 +17,7 @@ half-written library. Deleting the cache folder at any time is safe (the next ru
 Without a compiler (none on ``PATH``, or ``$THROTTLECTL_CC`` / ``$CC`` naming a missing program),
 or when the build fails or the cache is not writable, :func:`compile_functions` returns None
 after a one-line notice on stderr (once per process and cause), and the caller keeps the
-interpreted functions: same results, about 6x slower.
+interpreted functions: same results, about 5x slower.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ COMPILER_ENV = "THROTTLECTL_CC"
 _DEFAULT_COMPILERS = ("cc", "gcc", "clang")
 _SOURCE_NAME = "throttlectl_nl"      # the generated file's name: fixes CASADI_PREFIX in the source
 
-_loaded: dict[str, dict[str, ca.Function]] = {}
+_loaded: dict[str, tuple[Path, dict[str, ca.Function]]] = {}
 _notices: set[str] = set()
 
 
@@ -124,7 +124,7 @@ def compile_functions(functions: list[ca.Function], what: str = "the nonlinear p
         cg.add(f)
     source = inline_min_max(cg.dump())
     argv, origin = compiler_command()
-    fallback = f"{what} runs interpreted (same results, about 6x slower)"
+    fallback = f"{what} runs interpreted (same results, about 5x slower)"
     if argv is None:
         notice(f"no C compiler ({origin} not found): {fallback}")
         return None
@@ -132,25 +132,25 @@ def compile_functions(functions: list[ca.Function], what: str = "the nonlinear p
                          .encode()).hexdigest()
     names = [f.name() for f in functions]
     if key in _loaded:
-        return Library(_library_path(key), key, False, 0.0, _loaded[key])
+        path, loaded = _loaded[key]
+        return Library(path, key, False, 0.0, loaded)
     path = _library_path(key)
     built = False
+    loaded = None
     if path.exists():
         try:
             loaded = _load(path, names)
         except RuntimeError:           # damaged or foreign file under our name: rebuild it
             loaded = None
-    else:
-        loaded = None
     if loaded is None:
         try:
             _build(source, argv, path)
-        except _BuildError as exc:
-            notice(f"{exc}: {fallback}")
+            loaded = _load(path, names)
+        except (_BuildError, RuntimeError) as exc:
+            notice(f"{exc}: {fallback}".replace("\n", " "))
             return None
-        loaded = _load(path, names)
         built = True
-    _loaded[key] = loaded
+    _loaded[key] = (path, loaded)
     return Library(path, key, built, time.perf_counter() - t0 if built else 0.0, loaded)
 
 
@@ -179,6 +179,17 @@ def _load(path: Path, names: list[str]) -> dict[str, ca.Function]:
     return {name: ca.external(name, str(path)) for name in names}
 
 
+def _remove_abandoned_builds(folder: Path, age_s: float = 3600.0) -> None:
+    """Remove temporary build folders a killed process left (older than any build takes)."""
+    now = time.time()
+    for entry in folder.glob(".build-*"):
+        try:
+            if now - entry.stat().st_mtime > age_s:
+                shutil.rmtree(entry, ignore_errors=True)
+        except OSError:
+            pass
+
+
 class _BuildError(ThrottlectlError, RuntimeError):
     """The library could not be built (caught here: the caller falls back to interpreting)."""
 
@@ -188,6 +199,7 @@ def _build(source: str, argv: list[str], path: Path) -> None:
     folder = path.parent
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        _remove_abandoned_builds(folder)
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=folder))
     except OSError as exc:
         raise _BuildError(f"cannot write the compiled-code cache {folder} ({exc.strerror}; "
