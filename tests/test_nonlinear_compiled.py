@@ -243,3 +243,32 @@ def test_output_map_never_keeps_pointers_into_freed_arrays(fresh):
     y = plant.signals(res.states[:k], torque)
     for i, name in enumerate(plant.output_names):
         assert np.array_equal(call.results[0][:, i], y[name]), name
+
+
+def test_one_plant_shared_by_threads(fresh):
+    # A Dask worker with several threads may run cases of one memoised plant at once: each
+    # thread must step in its own buffers.
+    import sys
+    import threading
+
+    plant = load_nonlinear_plant(PLANT)
+    manoeuvres = ["ex31_1", tip_out(duration_s=3.0)]
+    serial = [simulate(plant, manoeuvre=m) for m in manoeuvres]
+    results = [None, None]
+
+    def run(i):
+        results[i] = [simulate(plant, manoeuvre=manoeuvres[i]) for _ in range(3)]
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)               # switch threads often
+    try:
+        threads = [threading.Thread(target=run, args=(i,)) for i in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    for ref, runs in zip(serial, results):
+        for res in runs:
+            assert np.array_equal(ref.states, res.states)

@@ -21,7 +21,7 @@ arguments and results to and from ``DM``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
 
 import casadi as ca
 import numpy as np
@@ -174,42 +174,62 @@ def output_call(outputs: ca.Function, n: int, n_outputs: int) -> BufferedCall:
     return BufferedCall(outputs, [(k, n), (k, 2), (1,)], [(k, n_outputs)])
 
 
-@dataclass
 class Stepping:
-    """The prepared calls of one plant and (output step, substeps) setting.
+    """The prepared functions of one plant and (output step, substeps) setting, and their
+    buffered calls; each thread gets its own buffers (a plant may be shared by the threads of a
+    Dask worker).
 
     Attributes
     ----------
-    period : BufferedCall
+    period_function : casadi.Function
         ``(x0, engine torque per output step, drag, p) -> states after each output step``.
-    outputs : BufferedCall
-        The chunked output map.
+    outputs_function : casadi.Function
+        The chunked output map (:func:`outputs_chunk`).
     backend : {"compiled", "interpreted"}
     library : Library or None
         The compiled library (None when interpreted).
     """
 
-    period: BufferedCall
-    outputs: BufferedCall
-    backend: str
-    library: Library | None
+    def __init__(self, period_function: ca.Function, outputs_function: ca.Function, backend: str,
+                 library: Library | None):
+        self.period_function = period_function
+        self.outputs_function = outputs_function
+        self.backend = backend
+        self.library = library
+        self._local = threading.local()
+
+    @property
+    def period(self) -> BufferedCall:
+        """This thread's buffered call of :attr:`period_function`."""
+        call = getattr(self._local, "period", None)
+        if call is None:
+            f = self.period_function
+            n, substeps = f.size1_in(0), f.size2_in(1)
+            call = self._local.period = BufferedCall(f, [(n,), (substeps,), (1,), (1,)],
+                                                     [(substeps, n)])
+        return call
+
+    @property
+    def outputs(self) -> BufferedCall:
+        """This thread's buffered call of :attr:`outputs_function`."""
+        call = getattr(self._local, "outputs", None)
+        if call is None:
+            f = self.outputs_function
+            call = self._local.outputs = output_call(f, f.size1_in(0), f.size1_out(0))
+        return call
 
 
 def build_stepping(model, output_step_s: float, internal: int, substeps: int, *,
                    compiled: bool = True, what: str = "the nonlinear plant") -> Stepping:
-    """The ECU-period and output calls of ``model`` (:class:`.model.Model`): compiled C when
+    """The ECU-period and output functions of ``model`` (:class:`.model.Model`): compiled C when
     ``compiled`` and a compiler works (:func:`.compiled.compile_functions`), else interpreted."""
-    n, ny = model.rhs.size1_in(0), model.outputs.size1_out(0)
+    n = model.rhs.size1_in(0)
     step = rk4_step(model.rhs, n, output_step_s / internal, model.internal_limits)
     outputs = outputs_chunk(model.outputs)
     library = None
     if compiled:
         library = compile_functions([period_function(step, n, internal, substeps), outputs], what)
     if library is not None:
-        period = library.functions[PERIOD_NAME]
-        outputs = library.functions[OUTPUTS_NAME]
-    else:
-        period = interpreted_period(step, n, internal, substeps)
-    return Stepping(BufferedCall(period, [(n,), (substeps,), (1,), (1,)], [(substeps, n)]),
-                    output_call(outputs, n, ny),
-                    "compiled" if library is not None else "interpreted", library)
+        return Stepping(library.functions[PERIOD_NAME], library.functions[OUTPUTS_NAME],
+                        "compiled", library)
+    return Stepping(interpreted_period(step, n, internal, substeps), outputs, "interpreted", None)

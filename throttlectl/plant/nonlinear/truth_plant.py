@@ -321,10 +321,10 @@ class NonlinearSimPlant:
         if self._stepping is not None:
             call = self._stepping.outputs
         else:                                   # not prepared: the interpreted output map
-            call = self.__dict__.get("_outputs_vm")
-            if call is None:
-                call = self._outputs_vm = rk4.output_call(rk4.outputs_chunk(self.model.outputs),
-                                                          self.n_states, len(self.output_names))
+            chunked = self.__dict__.get("_outputs_vm")
+            if chunked is None:
+                chunked = self._outputs_vm = rk4.outputs_chunk(self.model.outputs)
+            call = rk4.output_call(chunked, self.n_states, len(self.output_names))
         y = rk4.evaluate_outputs(call, states,
                                  np.column_stack([engine_torque, drag]), self._internal_drag,
                                  len(self.output_names))
