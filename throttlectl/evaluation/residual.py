@@ -69,6 +69,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+import scipy.fft
 import scipy.signal
 
 from throttlectl.evaluation.comfort import check_uniform_sampling, weighted_signal
@@ -212,21 +213,56 @@ def _best_delay(a_w: np.ndarray, r_w: np.ndarray, most: int, power: int) -> int:
     """The delay ``j`` in ``0 .. most`` [samples] minimising ``sum_k (a_w[k] - r_w[k-j])^power``
     (power 2 or 4), from correlations: the binomial expansion turns every delay's sum into
     correlations of powers of the two signals (one FFT-sized product each, not one pass per
-    delay). The chosen delay's own sum is then computed directly by the caller."""
+    delay). The chosen delay's own sum is then computed directly by the caller.
+
+    The costs of every delay come from one FFT product (all the correlations of the expansion
+    in one spectrum). Where :func:`scipy.signal.correlate` correlates directly (its choice for
+    these lengths), the delays whose FFT cost lies within the FFT's rounding bound of the
+    smallest are re-evaluated exactly as the direct correlation sums them (one dot product of
+    the overlapping segments each, bit for bit), and the first smallest is returned: the delay
+    of the direct correlation, at a fraction of its cost (it computes all ``2 n - 1`` lags).
+    """
     n = a_w.size
-
-    def corr(x, y):  # sum_k x[k] y[k-j], j = 0..most
-        return scipy.signal.correlate(x, y, mode="full")[n - 1:n + most]
-
-    def tail(y):  # sum_{k < n-j} y[k], j = 0..most
-        return np.cumsum(y)[::-1][:most + 1]
-
     if power == 2:
-        cost = tail(r_w**2) - 2.0 * corr(a_w, r_w)
+        terms = ((-2.0, a_w, r_w),)
+        y_tail = r_w**2
     else:
-        cost = (-4.0 * corr(a_w**3, r_w) + 6.0 * corr(a_w**2, r_w**2)
-                - 4.0 * corr(a_w, r_w**3) + tail(r_w**4))
-    return int(np.argmin(cost))
+        terms = ((-4.0, a_w**3, r_w), (6.0, a_w**2, r_w**2), (-4.0, a_w, r_w**3))
+        y_tail = r_w**4
+    tails = np.cumsum(y_tail)[::-1][:most + 1]   # sum_{k < n-j} y[k], j = 0..most
+    if scipy.signal.choose_conv_method(a_w, r_w[::-1], mode="full") != "direct":
+        return _best_delay_correlate(terms, tails, n, most)
+    size = scipy.fft.next_fast_len(2 * n - 1, real=True)
+    spectrum = 0.0
+    bound = float(np.max(np.abs(tails)))
+    for coef, x, y in terms:
+        spectrum = spectrum + coef * scipy.fft.rfft(x, size) * np.conj(scipy.fft.rfft(y, size))
+        bound += abs(coef) * math.sqrt(float(np.dot(x, x)) * float(np.dot(y, y)))
+    cost = scipy.fft.irfft(spectrum, size)[:most + 1] + tails
+    # FFT rounding is ~eps log2(size) of the terms' magnitude; 1e-10 of it is far above that.
+    near = np.flatnonzero(cost <= cost.min() + 1e-10 * bound)
+    exact = [_exact_cost(terms, tails, n, int(j)) for j in near]
+    return int(near[int(np.argmin(exact))])
+
+
+def _exact_cost(terms, tails, n: int, j: int) -> float:
+    """The cost of delay ``j`` as :func:`_best_delay_correlate` computes it: each correlation
+    the dot product of the overlapping segments (how the direct correlation sums lag ``j``),
+    combined in the same order."""
+    total = None
+    for coef, x, y in terms:
+        term = coef * np.dot(x[j:], y[:n - j])
+        total = term if total is None else total + term
+    return float(total + tails[j])
+
+
+def _best_delay_correlate(terms, tails, n: int, most: int) -> int:
+    """The delay from :func:`scipy.signal.correlate` of every term (its FFT for long windows)."""
+    total = None
+    for coef, x, y in terms:
+        term = coef * scipy.signal.correlate(x, y, mode="full")[n - 1:n + most]
+        total = term if total is None else total + term
+    return int(np.argmin(total + tails))
 
 
 def residual_scores(t_s, seat_mps2, back_mps2, ref_seat_mps2, ref_back_mps2,
