@@ -3,6 +3,15 @@
 Run on demand (not part of the test suite):
 
     python benchmarks/robustness_speed.py [--repeat 2] [--samples 64] [--executor local]
+    python benchmarks/robustness_speed.py --study feedforward [--repeat 2] [--samples 1000]
+
+``--study feedforward`` (issue 15: a 1000-sample feedforward robustness study of one strategy on
+the linear plant under 10 s) times, each in a fresh interpreter, ::
+
+    throttlectl robustness --controllers zv_auto --samples 1000 --linear --executor E --json
+
+for ``E`` = ``serial`` and ``local`` interleaved (serial, local, serial, local: each ratio from
+runs made side by side), with their CPU times and the 1-minute load average after each.
 
 Times, wall clock, the command as a user runs it (a fresh interpreter: imports, process pool,
 designs, runs, summary)::
@@ -69,12 +78,44 @@ def time_serial_peer(samples: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - cpu0
 
 
+FEEDFORWARD_CONTROLLER = "zv_auto"
+
+
+def time_feedforward(samples: int, executor: str) -> tuple[float, float]:
+    """Wall and CPU time [s] (with the workers') of the one-strategy linear study."""
+    cmd = [sys.executable, "-m", "throttlectl.cli.main", "robustness", "--controllers",
+           FEEDFORWARD_CONTROLLER, "--samples", str(samples), "--linear", "--executor",
+           executor, "--json"]
+    cpu0, t0 = _children_cpu_s(), time.perf_counter()
+    subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return time.perf_counter() - t0, _children_cpu_s() - cpu0
+
+
+def feedforward(samples: int, repeat: int) -> None:
+    runs = {"serial": [], "local": []}
+    for _ in range(repeat):
+        for executor in runs:
+            wall, cpu = time_feedforward(samples, executor)
+            runs[executor].append({"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
+                                   "load_average_1min": round(os.getloadavg()[0], 2)})
+    ratios = [round(l["wall_s"] / s["wall_s"], 3) for s, l in zip(runs["serial"], runs["local"])]
+    print(json.dumps({"benchmark": "robustness_speed", "study": "feedforward",
+                      "controller": FEEDFORWARD_CONTROLLER, "samples": samples, "linear": True,
+                      "cpu_count": os.cpu_count(), **runs, "local_over_serial": ratios,
+                      "target_s": 10.0}))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=2)
-    parser.add_argument("--samples", type=int, default=64)
+    parser.add_argument("--samples", type=int, default=None)
     parser.add_argument("--executor", default="local")
+    parser.add_argument("--study", choices=("strategies", "feedforward"), default="strategies")
     args = parser.parse_args()
+    if args.study == "feedforward":
+        feedforward(args.samples or 1000, args.repeat)
+        return
+    args.samples = args.samples or 64
     cli, cli_cpu, peer, peer_cpu, ratios = [], [], [], [], []
     out = None
     for _ in range(args.repeat):

@@ -262,10 +262,24 @@ def _abandon_local_cluster(ours) -> None:
     atexit.unregister(close_clusters)
 
 
+LOCAL_CLUSTER_CONFIG = {
+    # Workers forked from this process start with its imports and memos (a spawned worker
+    # imports numpy, scipy, python-control and the package afresh and re-builds the first
+    # designs: 40 % more CPU per task measured on 12 sweep points), as the local executor's do.
+    "distributed.worker.multiprocessing-method": "fork" if hasattr(os, "fork") else "spawn",
+    # Dask's statistical profiler samples every worker thread's stack every 10 ms and takes the
+    # GIL to do so; on 2 cores it made the same tasks ~1.2x slower than in local processes.
+    "distributed.worker.profile.enabled": False,
+}
+"""Dask settings of the ``LocalCluster`` that ``--executor dask`` starts (an existing cluster at
+``dask:ADDRESS`` keeps its own)."""
+
+
 def _run_dask(function, cases, address, tick, workers=None):
     import multiprocessing
 
     try:
+        import dask
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise SimulationError("the dask executor needs the optional extra: "
@@ -275,9 +289,10 @@ def _run_dask(function, cases, address, tick, workers=None):
     try:
         if address is None:
             try:
-                cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
-                                       threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                with dask.config.set(LOCAL_CLUSTER_CONFIG):
+                    cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
+                                           threads_per_worker=1, processes=True,
+                                           dashboard_address=None)
             except BaseException:
                 _abandon_local_cluster(ours)
                 raise
