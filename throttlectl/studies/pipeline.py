@@ -19,7 +19,9 @@ Built plants are memoised here, and only here, so that a sweep, a tuner or a com
 many cases at one operating point builds it once: a plant file is keyed by its path and SHA-256
 (a file edited between two cases is read and rebuilt), a parsed spec by its identity, each with the
 gear, engine speed and linear flag; at most :data:`MEMO_SIZE` entries are kept (least recently
-used first out). Strategies are never memoised: they carry the state of their run.
+used first out). Designs from controller files are memoised per operating point and file
+(SHA-256) as templates that are never run: every case gets a deep copy, as it would a fresh design
+(a strategy carries the state of its run); the MPC, which cannot be copied, is designed afresh.
 """
 
 from __future__ import annotations
@@ -38,6 +40,9 @@ from throttlectl.studies.case import Case, CaseResult, strategy_label
 MEMO_SIZE = 32
 """Entries kept by the plant memo (operating points and parsed plant files)."""
 _MEMO: OrderedDict[tuple, Any] = OrderedDict()  # PlantPoint per operating point, PlantSpec per file
+DESIGN_MEMO_SIZE = 64
+"""Designs kept by the design memo (:func:`_memoised_design`)."""
+_DESIGNS: OrderedDict[tuple, tuple] = OrderedDict()  # (point, template strategy or None)
 
 
 @dataclass(frozen=True)
@@ -260,7 +265,8 @@ def design_strategy(strategy, point: PlantPoint, label: str | None = None):
     if strategy is None:
         strategy = "none"
     if isinstance(strategy, (str, Path)):
-        return load_controller(strategy, first_mode=point.first_mode, plant=point.design)
+        return _memoised_design(strategy, point, lambda: load_controller(
+            strategy, first_mode=point.first_mode, plant=point.design))
     if isinstance(strategy, Mapping):
         return load_controller_dict(strategy, point.first_mode, plant=point.design,
                                     source=label or "<dict>")
@@ -294,8 +300,44 @@ def design_record(point: PlantPoint) -> dict:
 
 
 def clear_memo() -> None:
-    """Forget every memoised plant."""
+    """Forget every memoised plant and design."""
     _MEMO.clear()
+    _DESIGNS.clear()
+
+
+def _memoised_design(ref, point: PlantPoint, build):
+    """A copy of the strategy designed from controller file ``ref`` on ``point``, designed once
+    per (operating point, controller file and its SHA-256) and copied (``copy.deepcopy``) for
+    every case: a strategy carries the state of its run, the template is never run. A strategy
+    that cannot be copied (the MPC holds its QP solver, a C extension) is designed afresh for
+    each case. The point is the plant memo's (plant file and its SHA-256, gear, speed, linear
+    flag), so plant, operating point, strategy file and torque path (the plant's, or the
+    file's ``[design_torque_path]``) are all in the key.
+    """
+    import copy
+
+    from throttlectl.errors import ControllerFileError
+    from throttlectl.io.bundled import resolve_bundled
+
+    try:
+        path = resolve_bundled(ref, "controllers", ControllerFileError)
+        key = (id(point), str(ref), str(path.resolve()),
+               hashlib.sha256(path.read_bytes()).hexdigest())
+    except (ControllerFileError, OSError):
+        return build()                      # not a readable file: load_controller says why
+    hit = _DESIGNS.get(key)
+    if hit is not None and hit[0] is point:   # the entry holds the point: its id is not reused
+        _DESIGNS.move_to_end(key)
+        return build() if hit[1] is None else copy.deepcopy(hit[1])
+    strategy = build()
+    try:
+        template = copy.deepcopy(strategy)
+    except (TypeError, copy.Error, RecursionError):
+        template = None                     # not copyable: designed afresh every time
+    _DESIGNS[key] = (point, template)
+    while len(_DESIGNS) > DESIGN_MEMO_SIZE:
+        _DESIGNS.popitem(last=False)
+    return strategy
 
 
 # ---- internals ------------------------------------------------------------------------------
