@@ -14,8 +14,8 @@ calling :func:`throttlectl.studies.sweep.sweep` with gears 1-5, engine speeds 10
 manoeuvre ``tip_in_tip_out``. The executors are interleaved (serial, local, serial, local, ...)
 so that each ratio compares runs made side by side on a shared machine. Prints one JSON line:
 per executor every wall time of the sweep call [s], of the whole process [s], its CPU time with
-its workers' [s], the median ratio of each executor's sweep wall time to serial's in the same
-repetition, and whether every executor's rows equal serial's bit for bit (SHA-256 of the rows'
+its workers' [s], the 1-minute load average after it, the median ratio of each executor's sweep
+wall time to serial's (and Dask's to local's) in the same repetition, and whether every executor's rows equal serial's bit for bit (SHA-256 of the rows'
 ``repr``). ``--profile`` adds the top functions of a cProfile of one serial sweep (cumulative).
 """
 
@@ -83,6 +83,7 @@ def run(executor: str, profile: bool = False) -> dict:
     out = json.loads(done.stdout.strip().splitlines()[-1])
     out["process_wall_s"] = time.perf_counter() - t0
     out["cpu_s"] = _children_cpu_s() - cpu0
+    out["load_average_1min"] = os.getloadavg()[0]
     return out
 
 
@@ -111,10 +112,14 @@ def main() -> None:
         out[e] = {"sweep_wall_s": [round(r["sweep_wall_s"], 2) for r in rs],
                   "process_wall_s": [round(r["process_wall_s"], 2) for r in rs],
                   "cpu_s": [round(r["cpu_s"], 2) for r in rs],
+                  "load_average_1min": [round(r["load_average_1min"], 2) for r in rs],
                   "rows_equal_serial": all(r["rows_sha256"] == digest for r in rs)}
         if e != "serial":
             out[e]["wall_ratio_to_serial"] = round(statistics.median(
                 r["sweep_wall_s"] / s["sweep_wall_s"] for r, s in zip(rs, runs["serial"])), 3)
+    if "local" in runs and "dask" in runs:   # the issue's Dask target: within 15 % of local
+        out["dask"]["wall_ratio_to_local"] = round(statistics.median(
+            d["sweep_wall_s"] / l["sweep_wall_s"] for d, l in zip(runs["dask"], runs["local"])), 3)
     if args.profile:
         out["serial_profile"] = run("serial", profile=True)["profile"]
     print(json.dumps(out))
