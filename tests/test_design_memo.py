@@ -52,3 +52,14 @@ def test_an_edited_controller_file_is_designed_afresh(tmp_path):
     other = plant_point("genta_ex31_1_si", 4, 2000.0, linear=True)
     assert design_strategy(str(path), other).observer.model is not \
         design_strategy(str(path), point).observer.model
+
+
+def test_a_file_with_its_own_design_torque_path_is_not_memoised(tmp_path):
+    # The table may name another plant file, whose edits the memo's key would not see.
+    path = tmp_path / "ad.toml"
+    path.write_text('type = "active_damping"\nsample_time_s = 0.01\n[parameters]\n'
+                    'kp_Nms_per_rad = 4.0\ncutoff_hz = 20.0\n[design_torque_path]\n'
+                    'plant = "genta_ex31_1_si"\n')
+    point = plant_point("genta_ex31_1_si", 3, 2000.0, linear=True)
+    design_strategy(str(path), point)
+    assert not any(str(path.resolve()) in key for key in pipeline._DESIGNS)

@@ -311,8 +311,9 @@ def _memoised_design(ref, point: PlantPoint, build):
     every case: a strategy carries the state of its run, the template is never run. A strategy
     that cannot be copied (the MPC holds its QP solver, a C extension) is designed afresh for
     each case. The point is the plant memo's (plant file and its SHA-256, gear, speed, linear
-    flag), so plant, operating point, strategy file and torque path (the plant's, or the
-    file's ``[design_torque_path]``) are all in the key.
+    flag), so plant, operating point, strategy file and the plant's torque path are all in the
+    key; a file with a ``[design_torque_path]`` table (which may name another plant file) is
+    designed afresh every time.
     """
     import copy
 
@@ -321,10 +322,12 @@ def _memoised_design(ref, point: PlantPoint, build):
 
     try:
         path = resolve_bundled(ref, "controllers", ControllerFileError)
-        key = (id(point), str(ref), str(path.resolve()),
-               hashlib.sha256(path.read_bytes()).hexdigest())
+        text = path.read_bytes()
     except (ControllerFileError, OSError):
         return build()                      # not a readable file: load_controller says why
+    if b"design_torque_path" in text:
+        return build()                      # may read another plant file: not in the key
+    key = (id(point), str(ref), str(path.resolve()), hashlib.sha256(text).hexdigest())
     hit = _DESIGNS.get(key)
     if hit is not None and hit[0] is point:   # the entry holds the point: its id is not reused
         _DESIGNS.move_to_end(key)
