@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from throttlectl.studies import pipeline
+from throttlectl.studies import design_memo, pipeline
 from throttlectl.studies.case import Case
 from throttlectl.studies.pipeline import design_strategy, plant_point, run_case
 
@@ -62,4 +62,4 @@ def test_a_file_with_its_own_design_torque_path_is_not_memoised(tmp_path):
                     'plant = "genta_ex31_1_si"\n')
     point = plant_point("genta_ex31_1_si", 3, 2000.0, linear=True)
     design_strategy(str(path), point)
-    assert not any(str(path.resolve()) in key for key in pipeline._DESIGNS)
+    assert not any(str(path.resolve()) in key for key in design_memo._DESIGNS)

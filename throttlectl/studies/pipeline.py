@@ -40,9 +40,6 @@ from throttlectl.studies.case import Case, CaseResult, strategy_label
 MEMO_SIZE = 32
 """Entries kept by the plant memo (operating points and parsed plant files)."""
 _MEMO: OrderedDict[tuple, Any] = OrderedDict()  # PlantPoint per operating point, PlantSpec per file
-DESIGN_MEMO_SIZE = 64
-"""Designs kept by the design memo (:func:`_memoised_design`)."""
-_DESIGNS: OrderedDict[tuple, tuple] = OrderedDict()  # (point, template strategy or None)
 
 
 @dataclass(frozen=True)
@@ -265,7 +262,9 @@ def design_strategy(strategy, point: PlantPoint, label: str | None = None):
     if strategy is None:
         strategy = "none"
     if isinstance(strategy, (str, Path)):
-        return _memoised_design(strategy, point, lambda: load_controller(
+        from throttlectl.studies.design_memo import memoised_design
+
+        return memoised_design(strategy, point, lambda: load_controller(
             strategy, first_mode=point.first_mode, plant=point.design))
     if isinstance(strategy, Mapping):
         return load_controller_dict(strategy, point.first_mode, plant=point.design,
@@ -301,46 +300,10 @@ def design_record(point: PlantPoint) -> dict:
 
 def clear_memo() -> None:
     """Forget every memoised plant and design."""
+    from throttlectl.studies import design_memo
+
     _MEMO.clear()
-    _DESIGNS.clear()
-
-
-def _memoised_design(ref, point: PlantPoint, build):
-    """A copy of the strategy designed from controller file ``ref`` on ``point``, designed once
-    per (operating point, controller file and its SHA-256) and copied (``copy.deepcopy``) for
-    every case: a strategy carries the state of its run, the template is never run. A strategy
-    that cannot be copied (the MPC holds its QP solver, a C extension) is designed afresh for
-    each case. The point is the plant memo's (plant file and its SHA-256, gear, speed, linear
-    flag), so plant, operating point, strategy file and the plant's torque path are all in the
-    key; a file with a ``[design_torque_path]`` table (which may name another plant file) is
-    designed afresh every time.
-    """
-    import copy
-
-    from throttlectl.errors import ControllerFileError
-    from throttlectl.io.bundled import resolve_bundled
-
-    try:
-        path = resolve_bundled(ref, "controllers", ControllerFileError)
-        text = path.read_bytes()
-    except (ControllerFileError, OSError):
-        return build()                      # not a readable file: load_controller says why
-    if b"design_torque_path" in text:
-        return build()                      # may read another plant file: not in the key
-    key = (id(point), str(ref), str(path.resolve()), hashlib.sha256(text).hexdigest())
-    hit = _DESIGNS.get(key)
-    if hit is not None and hit[0] is point:   # the entry holds the point: its id is not reused
-        _DESIGNS.move_to_end(key)
-        return build() if hit[1] is None else copy.deepcopy(hit[1])
-    strategy = build()
-    try:
-        template = copy.deepcopy(strategy)
-    except (TypeError, copy.Error, RecursionError):
-        template = None                     # not copyable: designed afresh every time
-    _DESIGNS[key] = (point, template)
-    while len(_DESIGNS) > DESIGN_MEMO_SIZE:
-        _DESIGNS.popitem(last=False)
-    return strategy
+    design_memo.clear()
 
 
 # ---- internals ------------------------------------------------------------------------------
