@@ -34,7 +34,8 @@ crossing detection as ``control.stability_margins`` (a sign change of ``angle(-L
 ``n x n`` solve per evaluation) where python-control refines a spline of the grid; the disk margin
 from ``S = 1 / (1 + L)`` on the grid (python-control's formula, ``skew = 0``). A candidate whose
 margins lie within :data:`DECISION_BAND` of a target, or whose matrices do not follow the affine
-form, is decided by the reference evaluation
+form (or whose fast evaluation fails: a pole on the grid, a crossing the exact response does not
+bracket), is decided by the reference evaluation
 (:func:`~throttlectl.evaluation.margins.strategy_margins`), so the gain chosen is the reference
 search's (tested on every bundled feedback plant at many operating points); the reported margins
 agree with the reference ones to ~1e-6 (tested).
@@ -103,7 +104,7 @@ def margin_gain(build, plant, torque_path, kp_max: float, gain_margin_min_db: fl
         strategy = build(kp_max * RATIO**i)
         omega = frequency_grid(strategy.sample_time_s, SEARCH_FREQUENCIES)
         m = None
-        if fast:
+        if fast and kp_max > 0:
             if loop is None:
                 loop = CandidateLoops(build, kp_max, plant, torque_path, omega, strategy)
             m = loop.decided_margins(strategy, targets)
@@ -207,9 +208,14 @@ class CandidateLoops:
         x = self.RB
         if d != 0.0 and self.P.shape[1]:
             r = self.P.shape[1]
-            T = np.linalg.solve(np.eye(r) - d * self.QtRP, self.QtRB[:, :, None])
+            try:
+                T = np.linalg.solve(np.eye(r) - d * self.QtRP, self.QtRB[:, :, None])
+            except np.linalg.LinAlgError:   # a closed-loop pole on the grid: the reference
+                return None
             x = self.RB + d * (self.RP @ T)[:, :, 0]
         resp = x @ (C[0] @ self.U) + D[0, 0]
+        if not np.all(np.isfinite(resp)):
+            return None
         return resp, (A, B, C, D)
 
     def margins(self, strategy):
@@ -222,7 +228,10 @@ class CandidateLoops:
             return None
         resp, matrices = got
         eig = closed_loop_eigenvalues(self.G, strategy.linear_controller())
-        return margins_from_response(resp, self.omega, self.dt, matrices, eig, self.rigid)
+        try:
+            return margins_from_response(resp, self.omega, self.dt, matrices, eig, self.rigid)
+        except (ValueError, np.linalg.LinAlgError):
+            return None      # a crossing the exact response does not bracket: the reference
 
     def decided_margins(self, strategy, targets):
         """The fast margins, or None when they lie within :data:`DECISION_BAND` of a target
