@@ -19,7 +19,9 @@ Built plants are memoised here, and only here, so that a sweep, a tuner or a com
 many cases at one operating point builds it once: a plant file is keyed by its path and SHA-256
 (a file edited between two cases is read and rebuilt), a parsed spec by its identity, each with the
 gear, engine speed and linear flag; at most :data:`MEMO_SIZE` entries are kept (least recently
-used first out). Strategies are never memoised: they carry the state of their run.
+used first out). Designs from controller files are memoised per operating point and file
+(SHA-256) as templates that are never run: every case gets a deep copy, as it would a fresh design
+(a strategy carries the state of its run); the MPC, which cannot be copied, is designed afresh.
 """
 
 from __future__ import annotations
@@ -260,7 +262,10 @@ def design_strategy(strategy, point: PlantPoint, label: str | None = None):
     if strategy is None:
         strategy = "none"
     if isinstance(strategy, (str, Path)):
-        return load_controller(strategy, first_mode=point.first_mode, plant=point.design)
+        from throttlectl.studies.design_memo import memoised_design
+
+        return memoised_design(strategy, point, lambda: load_controller(
+            strategy, first_mode=point.first_mode, plant=point.design))
     if isinstance(strategy, Mapping):
         return load_controller_dict(strategy, point.first_mode, plant=point.design,
                                     source=label or "<dict>")
@@ -294,8 +299,11 @@ def design_record(point: PlantPoint) -> dict:
 
 
 def clear_memo() -> None:
-    """Forget every memoised plant."""
+    """Forget every memoised plant and design."""
+    from throttlectl.studies import design_memo
+
     _MEMO.clear()
+    design_memo.clear()
 
 
 # ---- internals ------------------------------------------------------------------------------
