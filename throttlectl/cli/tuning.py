@@ -210,7 +210,6 @@ def run_schedule(args):
     """Schedule a notch or shaper over gear and engine speed; compare with a fixed design."""
     from throttlectl.plant.spec import load_plant_spec
     from throttlectl.studies.fixed_vs_scheduled import default_manoeuvre, fixed_vs_scheduled
-    from throttlectl.strategies.c_precision import using_precision
     from throttlectl.studies.scheduling import save_schedule, schedule
 
     if args.export and not args.out:
@@ -231,8 +230,7 @@ def run_schedule(args):
     if args.no_compare:
         sched = schedule(spec, args.family, gears, rpms, options)
         if args.out:
-            with using_precision(precision):  # reaches the C export inside save_schedule
-                save_schedule(sched, args.out, export=args.export)
+            save_schedule(sched, args.out, export=args.export, precision=precision)
         if args.json:
             return sched.to_json()
         return "\n".join([sched.table(), "", sched.modes.table()]
@@ -246,8 +244,7 @@ def run_schedule(args):
                                     settings=_settings(args), comfort=args.comfort,
                                     options=options)
     if args.out:
-        with using_precision(precision):
-            comparison.save(args.out, export=args.export)
+        comparison.save(args.out, export=args.export, precision=precision)
     if args.json:
         return comparison.to_json()
     lines = [comparison.schedule.table(), "", comparison.table(), "",

@@ -16,11 +16,8 @@ derived.
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import math
 import os
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,32 +87,16 @@ PRECISIONS: dict[str, CPrecision] = {
 }
 """The precisions the CLI's ``--precision`` offers."""
 
-_default: contextvars.ContextVar[str] = contextvars.ContextVar("c_precision", default="float64")
-
-
 def precision(name: str | CPrecision | None = None) -> CPrecision:
-    """The :class:`CPrecision` called ``name`` (None: the one set by :func:`using_precision`,
-    else ``float64``)."""
+    """The :class:`CPrecision` called ``name`` (None: ``float64``)."""
     if isinstance(name, CPrecision):
         return name
-    name = _default.get() if name is None else name
+    name = "float64" if name is None else name
     try:
         return PRECISIONS[name]
     except (KeyError, TypeError):
         raise PrecisionError(f"unknown precision {name!r} (valid: "
                              f"{', '.join(PRECISIONS)})") from None
-
-
-@contextlib.contextmanager
-def using_precision(name: str) -> Iterator[CPrecision]:
-    """Within the block, exporters called without a precision use ``name`` (the CLI's
-    ``--precision`` reaches exporters called from a study's save, e.g. ``schedule --export``)."""
-    chosen = precision(name)
-    token = _default.set(chosen.name)
-    try:
-        yield chosen
-    finally:
-        _default.reset(token)
 
 
 def write_export(path: str | Path, text: str) -> Path:
@@ -131,4 +112,4 @@ def write_export(path: str | Path, text: str) -> Path:
 
 
 __all__ = ["CPrecision", "EXPORT_MODE", "PRECISIONS", "PrecisionError", "precision",
-           "using_precision", "write_export"]
+           "write_export"]

@@ -104,8 +104,7 @@ def c_sources(sched, precision_name: str | None = None) -> tuple[str, str, str]:
 def write_schedule_c(sched, folder: str | Path,
                      precision_name: str | None = None) -> tuple[Path, Path]:
     """Write ``<family>_schedule.h`` and ``.c`` into ``folder`` (atomically, mode 0644), in
-    ``precision_name`` (default: the one set by
-    :func:`~throttlectl.strategies.c_precision.using_precision`, else ``float64``)."""
+    ``precision_name`` (default ``float64``)."""
     prefix, h, c = c_sources(sched, precision_name)
     paths = (Path(folder) / f"{prefix}.h", Path(folder) / f"{prefix}.c")
     for path, text in zip(paths, (h, c)):

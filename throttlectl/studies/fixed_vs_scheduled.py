@@ -170,11 +170,12 @@ class FixedVsScheduled:
 
         return plot_fixed_vs_scheduled(self, path)
 
-    def save(self, out_dir: str | Path, *, export: bool = False) -> Path:
+    def save(self, out_dir: str | Path, *, export: bool = False,
+             precision: str = "float64") -> Path:
         """``schedule.json``, ``first_mode_map.csv``, ``first_mode_map.png``,
         ``fixed_vs_scheduled.json``/``.csv``/``.png`` (and with ``export`` the DCM maps),
         atomically."""
-        return save_schedule(self.schedule, out_dir, self, export=export)
+        return save_schedule(self.schedule, out_dir, self, export=export, precision=precision)
 
 
 def _check_manoeuvre(manoeuvre, rpm: float):

@@ -161,12 +161,13 @@ def schedule(spec, family: str, gears: Iterable[int] | None = None,
 
 
 def save_schedule(sched: Schedule, out_dir: str | Path,
-                  comparison=None, *, export: bool = False) -> Path:
+                  comparison=None, *, export: bool = False, precision: str = "float64") -> Path:
     """Write the schedule (and optionally a
     :class:`~throttlectl.studies.fixed_vs_scheduled.FixedVsScheduled` comparison) atomically;
     ``export``: also the calibration maps, ``<family>_schedule.dcm``
     (:mod:`throttlectl.strategies.calibration_maps`), and their C look-up tables,
-    ``<family>_schedule.h``/``.c`` (:mod:`throttlectl.strategies.calibration_c`)."""
+    ``<family>_schedule.h``/``.c`` (:mod:`throttlectl.strategies.calibration_c`) in
+    ``precision`` (``"float64"`` or ``"float32"``)."""
     from throttlectl.io.atomic import atomic_directory
     from throttlectl.strategies.calibration_c import write_schedule_c
     from throttlectl.strategies.calibration_maps import write_schedule_dcm
@@ -183,7 +184,7 @@ def save_schedule(sched: Schedule, out_dir: str | Path,
             comparison.plot(tmp / "fixed_vs_scheduled.png")
         if export:
             write_schedule_dcm(sched, tmp)
-            write_schedule_c(sched, tmp)
+            write_schedule_c(sched, tmp, precision)
     return Path(out_dir)
 
 
