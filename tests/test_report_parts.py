@@ -61,6 +61,11 @@ def test_the_calibration_table_reads_the_designs():
     assert a == pytest.approx([1 / (1 + k), k / (1 + k)], abs=1e-4)
     ad = calibration(design_strategy("active_damping", point))
     assert any(p.endswith("(auto)") for p, _v, _u in ad)  # the auto gain is said to be one
+    for name in ("mpc", "lqg"):  # settings read as words, never as identifiers
+        rows = calibration(design_strategy(name, point))
+        assert rows and not [p for p, _v, _u in rows  # no unit suffix of an identifier
+                             if any(w in p.split() for w in ("mps3", "mps2", "Nm", "per"))]
+        assert dict((p, u) for p, _v, u in rows)["jerk limit (soft)"] == "m/s³"
 
 
 def test_the_parameter_table_has_units_and_the_notes_marks():

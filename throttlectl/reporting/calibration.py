@@ -25,6 +25,18 @@ def _pair(roots) -> tuple[float, float] | None:
     return wn / (2 * math.pi), -r.real / wn
 
 
+#: The MPC / LQG settings in a calibrator's words (other fields: their identifier without unit).
+_SETTING_NAMES = {
+    "horizon": "prediction horizon N", "accel_weight": "acceleration tracking weight q_a",
+    "oscillation_weight": "shaft-torque weight q_tau", "move_weight": "move weight rho",
+    "torque_min_Nm": "torque request min", "torque_max_Nm": "torque request max",
+    "rate_max_Nm_per_s": "torque rate limit", "jerk_max_mps3": "jerk limit (soft)",
+    "shaft_torque_max_Nm": "shaft torque limit (soft)",
+    "slack_weight": "slack weight w2 (quadratic)", "slack_linear_weight": "slack weight w1 (linear)",
+    "fast_move_weight": "fast-path move weight rho_f", "fast_weight": "fast-path use weight q_c",
+}
+
+
 def calibration(strategy) -> list[tuple[str, object, str]]:
     """``(parameter, value, unit)`` rows of one built strategy (module docstring)."""
     rows: list[tuple[str, object, str]] = []
@@ -79,14 +91,13 @@ def calibration(strategy) -> list[tuple[str, object, str]]:
                  "oscillation_weight": "1/(N m)²", "move_weight": "1/(N m)²",
                  "fast_move_weight": "1/(N m)²", "fast_weight": "1/(N m)²",
                  "slack_weight": "-", "slack_linear_weight": "-"}
+        from throttlectl.reporting.labels import name_of, unit_of
+
         for f in fields(settings):
             value = getattr(settings, f.name)
-            unit = units.get(f.name)
-            if unit is None:
-                from throttlectl.reporting.labels import unit_of
-
-                unit = unit_of(f.name)
-            rows.append((f.name.replace("_", " "), value, unit))
+            unit = units.get(f.name) or unit_of(f.name)
+            name = _SETTING_NAMES.get(f.name) or name_of(f.name).lower()
+            rows.append((name, value, unit))
         rows.append(("uses fast path", getattr(strategy, "uses_fast_path", None), ""))
         return rows
     for attr, unit in (("rising_rate_Nm_per_s", "N m/s"), ("falling_rate_Nm_per_s", "N m/s")):
