@@ -29,8 +29,7 @@ from throttlectl.evaluation.responses import acceleration_responses, frequencies
 from throttlectl.plant.torque_path import TorquePath, TorqueRequest
 from throttlectl.strategies.active_damping_file import fast_leads
 from throttlectl.strategies.feedback import ActiveDamping
-from throttlectl.strategies.mpc.problem import augmented_dynamics, stage_weight
-from throttlectl.strategies.mpc.qp import move_weights
+from throttlectl.strategies.mpc.problem import augmented_dynamics, move_weights, stage_weight
 from throttlectl.studies.pipeline import design_strategy, plant_point
 
 TS = 0.01

@@ -1,8 +1,11 @@
-"""The MPC strategy: Kalman filter -> reduced state -> QP -> torque command, never crashing.
+"""The MPC strategy: Kalman filter -> parameter -> QP -> torque command, never crashing.
 
-Each ECU step: the observer corrects its estimate with the measured speeds; the estimate is
-projected on the reduced control model; the backend solves the QP for the driver's demand and
-the load estimate; the first move is applied. If the solve fails (infeasible, not converged, or
+Each ECU step: (1) the observer corrects its estimate with the measured speeds; (2) the QP's
+parameter ``p`` is an affine function of the estimate, the requests sent last, the demand
+(clipped to the requests' ranges) and the reference model's state
+(:meth:`MPCController.parameter_map`, the matrices an ECU implementation needs); (3) the backend
+solves the QP; (4) the first move is projected on the hard limits (or a fallback replaces it);
+then the reference model and the observer are propagated. If the solve fails (infeasible, not converged, or
 the solver raised its own error, :class:`~throttlectl.strategies.mpc.solution.SolverError`) the
 command is the previous plan shifted by one sample, else (no plan left) the demand through a ZV
 input shaper on the design mode (:mod:`throttlectl.strategies.shapers`), never the raw demand,
@@ -40,11 +43,14 @@ from throttlectl.strategies.mpc.casadi_backend import CasadiBackend
 from throttlectl.strategies.mpc.daqp_backend import DAQPBackend
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
 from throttlectl.strategies.mpc.osqp_backend import OSQPBackend
-from throttlectl.strategies.mpc.problem import MPCProblem, MPCSettings, make_problem
+from throttlectl.strategies.mpc.problem import (MPCProblem, MPCSettings, ParameterMap,
+                                                make_problem)
+from throttlectl.strategies.mpc.reference import ReferenceModel
 from throttlectl.strategies.mpc.solution import Solution, SolverError
 from throttlectl.strategies.shapers import InputShaper, zv
 from throttlectl.strategies.observer import KalmanObserver, NoiseModel, measured
 from throttlectl.strategies.requests import RequestLimits
+from throttlectl.strategies.torque_model import reference_requests
 
 BACKENDS = ("osqp", "casadi", "daqp")
 LIMIT_TOL_Nm = 1e-6
@@ -106,6 +112,9 @@ class MPCController:
         Mode (``natural_frequency_hz`` [Hz], ``damping_ratio`` [-]) of the fallback ZV shaper;
         None: the design plant's shuffle mode. A plant without an oscillatory mode falls back
         to the demand's steady requests.
+    reference_model : ReferenceModel
+        How the desired acceleration follows the demand's steady acceleration
+        (:mod:`~throttlectl.strategies.mpc.reference`); default ``"step"``.
 
     Attributes
     ----------
@@ -119,13 +128,16 @@ class MPCController:
                  qp_plugin: str = "qpoases", noise: NoiseModel = NoiseModel(),
                  cutoff_hz: float = DEFAULT_CUTOFF_HZ, name: str | None = None,
                  torque_path: TorquePath | None = None, use_fast: bool = True,
-                 shaft: str | None = None, fallback_mode=None):
+                 shaft: str | None = None, fallback_mode=None,
+                 reference_model: ReferenceModel = ReferenceModel()):
         self.sample_time_s = float(sample_time_s)
         self.design_torque_path = plant.torque_path if torque_path is None else torque_path
         self.model = reduce_model(plant, sample_time_s, cutoff_hz, self.design_torque_path,
                                   use_fast, shaft)
         self.uses_fast_path = self.model.fast is not None
-        self.problem = make_problem(self.model, settings)
+        self.problem = make_problem(self.model, settings, reference_model)
+        self.reference_model = reference_model
+        self._map = self.problem.parameter_map()
         self.settings = settings
         self.backend = make_backend(self.problem, backend, formulation, qp_plugin)
         self.observer = KalmanObserver(plant, sample_time_s, noise, self.design_torque_path,
@@ -165,15 +177,30 @@ class MPCController:
             self.fallback_shaper.reset(float(demand_Nm))
         self.observer.reset(float(demand_Nm), measurement,
                             self.u_prev if self.uses_fast_path else None)
+        # The reference model starts at rest at the steady acceleration of the initial demand.
+        u_ref = self._u_ref(demand_Nm)
+        self.reference_state = self.reference_model.steady_state(
+            self.problem.target_acceleration(u_ref, self.observer.load_torque_Nm),
+            self.sample_time_s)
+
+    def _u_ref(self, demand_Nm) -> np.ndarray:
+        """The demand clipped to each request's range [N m] (the map's ``u_ref``)."""
+        s = self.settings
+        return reference_requests(self.model.fast, float(demand_Nm), s.torque_min_Nm,
+                                  s.torque_max_Nm)
+
+    def parameter_map(self) -> ParameterMap:
+        """The affine map of the step before the QP (:class:`~.problem.ParameterMap`):
+        ``p = M_x x^ + M_u u_prev + M_r u_ref + M_s s_ref`` and the reference model's update."""
+        return self._map
 
     def step(self, demand_Nm, measurement):
         measured(measurement, self.name)  # never hand a NaN to a solver (module docstring)
         x = self.observer.correct(measurement)
-        load = float(x[-1])
-        z = self.model.projection @ x[:-1]
-        p = self.problem.parameter(z, self.u_prev, demand_Nm, load)
+        u_ref = self._u_ref(demand_Nm)
+        p = self._map.parameter(x, np.atleast_1d(self.u_prev), u_ref, self.reference_state)
+        self.reference_state = self._map.reference_update(x, u_ref, self.reference_state)
         pu = self.model.n_inputs
-        u_ref = p[self.model.n_states + pu:self.model.n_states + 2 * pu]
         # The fallback shaper always runs, so that its state is current when it is needed.
         shaped = (float(demand_Nm) if self.fallback_shaper is None
                   else self.fallback_shaper.step(float(demand_Nm)))
