@@ -51,6 +51,9 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "rate_max_Nm_per_s": (10.0, 1e6, "a torque rate limit [N m/s]"),
     "jerk_max_mps3": (0.1, 1e4, "a jerk limit [m/s^3] (\"inf\": none)"),
     "shaft_torque_max_Nm": (1.0, 1e5, "a shaft-torque limit [N m] (\"inf\": none)"),
+    "reference_time_constant_s": (1e-3, 10.0, "a reference-model time constant [s]"),
+    "reference_frequency_hz": (0.05, 50.0, "a reference-model natural frequency [Hz]"),
+    "reference_damping_ratio": (0.1, 10.0, "a reference-model damping ratio [-]"),
     # [design_torque_path]
     "path_delay_s": (0.0, 0.5, "a torque-path delay [s]"),
     "path_time_constant_s": (0.0, 2.0, "a manifold-lag time constant [s]"),

@@ -1,11 +1,16 @@
-"""Model-predictive anti-jerk control (issue 6).
+"""Model-predictive control: a general linear MPC, and the anti-jerk MPC as its instance.
 
 Modules, one concept each:
 
+* :mod:`.terms` — cost terms and constraints on named signals (hard or soft);
+* :mod:`.linear_mpc` — :class:`LinearMPC`: a discrete ``control.StateSpace``, terms,
+  constraints, horizon, terminal cost; its parameter;
+* :mod:`.linear_qp` — its compilation to the QP (condensed and sparse formulations);
+* :mod:`.qp` — the :class:`~.qp.ParametricQP` every backend solves;
 * :mod:`.model` — reduced control model (modal residualisation, ZOH);
-* :mod:`.settings` — tuning and limits;
-* :mod:`.problem` — the MPC problem (weights, Riccati terminal cost, parameter);
-* :mod:`.qp` — its QP in the condensed and sparse formulations;
+* :mod:`.settings` — tuning and limits of the anti-jerk MPC;
+* :mod:`.reference` — reference models of the desired acceleration;
+* :mod:`.problem` — the anti-jerk instance (its terms, parameter, parameter map);
 * :mod:`.osqp_backend`, :mod:`.casadi_backend`, :mod:`.daqp_backend` — solvers;
 * :mod:`.controller` — the strategy (observer, fallback, diagnostics);
 * :mod:`.config` — controller-file parameters.
@@ -20,16 +25,26 @@ import importlib.util
 
 from throttlectl.strategies.parameters import DesignContext, choice, design_errors
 from throttlectl.errors import ControllerFileError
-from throttlectl.strategies.mpc.config import (MODEL_KEYS, SETTINGS_KEYS, check_design_keys,
-                                               cutoff, mpc_settings, noise_model, require_plant,
+from throttlectl.strategies.mpc.config import (MODEL_KEYS, REFERENCE_KEYS, SETTINGS_KEYS,
+                                               check_design_keys, cutoff, mpc_settings,
+                                               noise_model, reference_model, require_plant,
                                                shaft, use_fast_path)
-from throttlectl.strategies.mpc.controller import BACKENDS, MPCController
+from throttlectl.strategies.mpc.controller import BACKENDS, MPCController, make_backend
+from throttlectl.strategies.mpc.linear_mpc import LinearMPC
+from throttlectl.strategies.mpc.osqp_backend import OSQPOptions
 from throttlectl.strategies.mpc.problem import FORMULATIONS, MPCProblem, MPCSettings, make_problem
 from throttlectl.strategies.mpc.casadi_backend import QP_PLUGINS
+from throttlectl.strategies.mpc.reference import ReferenceModel
+from throttlectl.strategies.mpc.terms import (InputLimit, InputMoveLimit, OutputLimit,
+                                              OutputMoveLimit, PenaliseInput, PenaliseMove,
+                                              PenaliseOutput, Soft, TrackOutput)
 
-__all__ = ["MPCController", "MPCProblem", "MPCSettings", "make_problem", "build_mpc"]
+__all__ = ["BACKENDS", "InputLimit", "InputMoveLimit", "LinearMPC", "MPCController",
+           "MPCProblem", "MPCSettings", "OSQPOptions", "OutputLimit", "OutputMoveLimit",
+           "PenaliseInput", "PenaliseMove", "PenaliseOutput", "ReferenceModel", "Soft",
+           "TrackOutput", "build_mpc", "make_backend", "make_problem"]
 
-MPC_KEYS = SETTINGS_KEYS + MODEL_KEYS + ("backend", "formulation", "qp_plugin")
+MPC_KEYS = SETTINGS_KEYS + MODEL_KEYS + REFERENCE_KEYS + ("backend", "formulation", "qp_plugin")
 _BACKEND_PACKAGE = {"osqp": "osqp", "casadi": "casadi", "daqp": "daqp"}
 
 
@@ -61,11 +76,13 @@ def build_mpc(params: dict, context: DesignContext, source: str) -> MPCControlle
     fast = use_fast_path(params, source) and path.fast is not None
     noise, cut, element = noise_model(params, source), cutoff(params, source), \
         shaft(params, plant, source)
+    reference = reference_model(params, source)
     with design_errors(source):
         return MPCController(plant, settings, context.sample_time_s, backend=backend,
                              formulation=formulation, qp_plugin=plugin, noise=noise,
                              cutoff_hz=cut, name=f"mpc ({backend}, N={settings.horizon}"
                                                  f"{', fast path' if fast else ''})",
                              torque_path=path, use_fast=fast, shaft=element,
-                             fallback_mode=context.first_mode)  # zv_auto's mode
+                             fallback_mode=context.first_mode,  # zv_auto's mode
+                             reference_model=reference)
 

@@ -10,8 +10,9 @@ import dataclasses
 import math
 
 from throttlectl.errors import ControllerFileError
-from throttlectl.strategies.parameters import DesignContext, check_keys, number
+from throttlectl.strategies.parameters import DesignContext, check_keys, choice, number
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, shaft_element
+from throttlectl.strategies.mpc.reference import REFERENCE_MODELS, ReferenceModel
 from throttlectl.strategies.mpc.settings import MPCSettings, SettingsError
 from throttlectl.strategies.observer import NoiseModel
 
@@ -21,6 +22,8 @@ LIMIT_KEYS = ("torque_min_Nm", "torque_max_Nm", "rate_max_Nm_per_s")
 SOFT_KEYS = ("jerk_max_mps3", "shaft_torque_max_Nm", "slack_weight", "slack_linear_weight")
 PATH_KEYS = ("use_fast_path",)
 SHAFT_KEYS = ("shaft_torque_element",)
+REFERENCE_KEYS = ("reference_model", "reference_time_constant_s", "reference_frequency_hz",
+                  "reference_damping_ratio")
 
 
 REMOVED_KEYS = ("actuator_time_constant_s", "actuator_delay_s")
@@ -82,6 +85,31 @@ def shaft(params: dict, plant, source: str) -> str:
         raise ControllerFileError(source, key, f"no element {value!r} in the plant (elements: "
                                                f"{', '.join(names)})")
     return value
+
+
+def reference_model(params: dict, source: str, default: str = "step") -> ReferenceModel:
+    """``parameters.reference_model`` (``"step"``, ``"first_order"``, ``"second_order"``) and its
+    parameters ``reference_time_constant_s`` [s], ``reference_frequency_hz`` [Hz],
+    ``reference_damping_ratio`` [-] (:mod:`~throttlectl.strategies.mpc.reference`); a parameter
+    the chosen model does not use is an error, so that a file never tunes nothing."""
+    kind = choice(dict(params, reference_model=params.get("reference_model", default)),
+                  "reference_model", REFERENCE_MODELS, source)
+    uses = {"step": (), "first_order": ("reference_time_constant_s",),
+            "second_order": ("reference_frequency_hz", "reference_damping_ratio")}[kind]
+    base = ReferenceModel()
+    attrs = {"reference_time_constant_s": "time_constant_s",
+             "reference_frequency_hz": "natural_frequency_hz",
+             "reference_damping_ratio": "damping_ratio"}
+    values = {}
+    for key, attr in attrs.items():
+        if key not in params:
+            continue
+        if key not in uses:
+            raise ControllerFileError(source, f"parameters.{key}",
+                                      f"not used by reference_model = \"{kind}\" (it uses: "
+                                      f"{', '.join(uses) or 'no parameter'})")
+        values[attr] = number(params, key, source, getattr(base, attr), plausible=key)
+    return ReferenceModel(kind, **values)
 
 
 def cutoff(params: dict, source: str) -> float:

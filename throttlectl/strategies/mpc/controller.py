@@ -42,7 +42,7 @@ from throttlectl.plant.torque_path import TorquePath, TorqueRequest
 from throttlectl.strategies.mpc.casadi_backend import CasadiBackend
 from throttlectl.strategies.mpc.daqp_backend import DAQPBackend
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
-from throttlectl.strategies.mpc.osqp_backend import OSQPBackend
+from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, OSQPOptions
 from throttlectl.strategies.mpc.problem import (MPCProblem, MPCSettings, ParameterMap,
                                                 make_problem)
 from throttlectl.strategies.mpc.reference import ReferenceModel
@@ -57,11 +57,15 @@ LIMIT_TOL_Nm = 1e-6
 """A command beyond a hard limit by more than this [N m] is a violation."""
 
 
-def make_backend(problem: MPCProblem, backend: str, formulation: str = "condensed",
-                 qp_plugin: str = "qpoases"):
-    """The solver backend ``"osqp"`` (``formulation`` condensed/sparse), ``"casadi"``
-    (``qp_plugin`` qpoases/osqp) or ``"daqp"`` (condensed)."""
+def make_backend(problem, backend: str, formulation: str = "condensed",
+                 qp_plugin: str = "qpoases", osqp_options: OSQPOptions | None = None):
+    """The solver backend ``"osqp"`` (``formulation`` condensed/sparse, ``osqp_options``),
+    ``"casadi"`` (``qp_plugin`` qpoases/osqp) or ``"daqp"`` (condensed) of ``problem`` (an
+    :class:`~.problem.MPCProblem` or a :class:`~.linear_mpc.LinearMPC`: anything with
+    ``qp(formulation)`` and ``n_parameters``)."""
     if backend == "osqp":
+        if osqp_options is not None:
+            return OSQPBackend(problem, formulation, osqp_options)
         return OSQPBackend(problem, formulation)
     if backend == "casadi":
         return CasadiBackend(problem, qp_plugin)

@@ -336,10 +336,21 @@ class LinearMPC:
         return build_raw(self, formulation)
 
     def qp(self, formulation: str = "condensed") -> ParametricQP:
-        """The solvers' QP in the ``"condensed"`` or ``"sparse"`` formulation, compiled once."""
+        """The solvers' QP in the ``"condensed"`` or ``"sparse"`` formulation, compiled once.
+
+        Sparse: the state variables are the forced response, centred and scaled
+        (:func:`~.linear_qp.sparse_conditioning`); the planned inputs are the physical ones in
+        both formulations."""
         cache = self.__dict__.setdefault("_qps", {})
         if formulation not in cache:
-            cache[formulation] = self.raw_qp(formulation).scaled()
+            raw = self.raw_qp(formulation)
+            if formulation == "sparse":
+                from throttlectl.strategies.mpc.linear_qp import sparse_conditioning
+
+                S, d = sparse_conditioning(self)
+                cache[formulation] = raw.substituted(np.eye(self.n_parameters), S).scaled(d)
+            else:
+                cache[formulation] = raw.scaled()
         return cache[formulation]
 
     def plan(self, moves: np.ndarray) -> np.ndarray:

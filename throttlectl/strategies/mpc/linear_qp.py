@@ -30,6 +30,28 @@ DEPENDENCE_TOL = 1e-12
 output's row) does not depend on the plan and is left out."""
 
 
+def sparse_conditioning(mpc) -> tuple[np.ndarray, np.ndarray]:
+    """``(S, d)`` for the sparse formulation: the states' free response ``S p`` (the variables
+    become the forced response ``x_k - S_k p``, centred at 0) and their size ``d``, the largest
+    response of each state to a unit planned input over the horizon (1 for a state no input
+    reaches), for :meth:`~.qp.RawQP.substituted` and :meth:`~.qp.RawQP.scaled`.
+
+    Measured on the full Example 31.1 model (``examples/genta_ex31_1_mpc.py``: absolute angles
+    growing through the run, twists of 1e-4 rad): without them OSQP stops "solved inaccurate"
+    or at its iteration limit from the tip-in on, at eps 1e-6 to 1e-8; with them it converges
+    within 3e-4 N m of daqp."""
+    N, n, m = mpc.horizon, mpc.n_states, mpc.n_inputs
+    Xc, Xp = _prediction(mpc, "condensed", N * m)
+    nv = N * m + N * n + len(mpc.soft_constraints)
+    S = np.zeros((nv, mpc.layout.size))
+    S[N * m:N * m + N * n] = Xp[1:, :n].reshape(N * n, -1)
+    size = np.abs(Xc[:, :n]).max(axis=(0, 2))
+    size[size < DEPENDENCE_TOL] = 1.0
+    d = np.ones(nv)
+    d[N * m:N * m + N * n] = np.tile(size, N)
+    return S, d
+
+
 def _prediction(mpc, formulation: str, nv: int):
     """``(Xv, Xp)``: ``(N + 1, n + m, nv)`` and ``(N + 1, n + m, n_par)``, ``xi_k`` of the
     variables and the parameter."""

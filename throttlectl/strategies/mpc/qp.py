@@ -102,11 +102,19 @@ class RawQP:
         Up[~np.isfinite(self.u0)] = 0.0
         return dataclasses.replace(self, Q_p=Qp, L_p=Lp, U_p=Up)
 
-    def scaled(self) -> ParametricQP:
-        """The solvers' :class:`ParametricQP` (:func:`_scaled`)."""
-        return _scaled(0.5 * (self.H + self.H.T), self.Q_p, self.q0, self.A, self.L_p, self.l0,
-                       self.U_p, self.u0, self.n_dec, self.n_bounds, self.formulation,
-                       self.n_inputs)
+    def scaled(self, variable_scale: np.ndarray | None = None) -> ParametricQP:
+        """The solvers' :class:`ParametricQP` (:func:`_scaled`), the variables first scaled by
+        ``variable_scale`` (``x = d * x_d``; None: 1) where a formulation knows their size."""
+        if variable_scale is None:
+            return _scaled(0.5 * (self.H + self.H.T), self.Q_p, self.q0, self.A, self.L_p,
+                           self.l0, self.U_p, self.u0, self.n_dec, self.n_bounds,
+                           self.formulation, self.n_inputs)
+        d = np.asarray(variable_scale, dtype=float)
+        H = d[:, None] * self.H * d[None, :]
+        qp = _scaled(0.5 * (H + H.T), d[:, None] * self.Q_p, d * self.q0, self.A * d[None, :],
+                     self.L_p, self.l0, self.U_p, self.u0, self.n_dec, self.n_bounds,
+                     self.formulation, self.n_inputs)
+        return dataclasses.replace(qp, x_scale=qp.x_scale * d)
 
 
 def check_size(horizon: int, n_xi: int, n_variables: int) -> None:
