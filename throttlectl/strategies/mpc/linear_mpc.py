@@ -136,6 +136,11 @@ class LinearMPC:
         if len(set(limited)) != len(limited):
             raise design_error("constraints", "at most one InputLimit per input")
         if self.terminal == "riccati":
+            gap = np.abs(np.linalg.eigvals(self.matrices["A"]) - 1.0).min()
+            if gap < 1e-9:
+                raise design_error("terminal", "\"riccati\" needs a steady target state, and "
+                                               "the system has a pole at 1 (an integrator): "
+                                               "use terminal = \"none\"")
             self.riccati  # noqa: B018 - raise a design error now, not at the first solve
 
     # ---- signals --------------------------------------------------------------------------
@@ -300,12 +305,6 @@ class LinearMPC:
         if not (np.all(np.isfinite(P)) and np.all(np.isfinite(K))):
             raise design_error("move_weight", "the weights give a non-finite LQ gain; bring the "
                                               "move and tracking weights closer together")
-        if self.terminal == "riccati":
-            gap = np.abs(np.linalg.eigvals(self.matrices["A"]) - 1.0).min()
-            if gap < 1e-9:
-                raise design_error("terminal", "\"riccati\" needs a steady target state, and "
-                                               "the system has a pole at 1 (an integrator): "
-                                               "use terminal = \"none\"")
         return P, K
 
     def target_map(self) -> np.ndarray:

@@ -287,7 +287,7 @@ class MPCProblem:
                 T[where, ir:] = Ps
             else:                              # the steady value of the output
                 T[where, iu:idl], T[where, idl] = g[:pu], g[-1]
-        nv = lin.qp(formulation).n_variables
+        nv = N * pu + (N * n if formulation == "sparse" else 0) + len(lin.soft_constraints)
         S = np.zeros((nv, self.n_parameters))
         S[:N * pu, iu:idl] = np.tile(np.eye(pu), (N, 1))
         if formulation == "sparse":
