@@ -82,12 +82,14 @@ def reference_moves(problem, model):
     (lambda pr: OSQPBackend(pr, "condensed"), 1e-4),
     (lambda pr: OSQPBackend(pr, "sparse"), 1e-4),
     (lambda pr: CasadiBackend(pr, "qpoases"), 1e-8),   # active set, exact
-    # CasADi's osqp plugin gets the unscaled problem (Hessian condition ~4e6): measured 6e-4.
+    # CasADi's osqp plugin: 6e-4 measured when it solved the unscaled symbolic problem
+    # (Hessian condition ~4e6); 1.2e-9 on the compiled, scaled QP it now gets.
     (lambda pr: CasadiBackend(pr, "osqp"), 1e-3),
 ], ids=["osqp-condensed", "osqp-sparse", "casadi-qpoases", "casadi-osqp"])
 def test_backends_agree_on_first_move(problem, model, reference_moves, make, rel_tol):
     """First torque move against daqp on the condensed QP; relative to max(|u|, 1 N m).
-    The CasADi backend writes the problem out symbolically, so this also checks condensing."""
+    Every backend solves the one compiled QP (the condensing is checked independently by
+    tests/test_linear_mpc.py and tests/test_mpc_optimal.py)."""
     backend = make(problem)
     for p, ref in zip(_states(problem, model), reference_moves):
         sol = backend.solve(p)
@@ -296,8 +298,8 @@ def _fast_states(problem):
     (lambda pr: CasadiBackend(pr, "qpoases"), 1e-7),
 ], ids=["osqp-condensed", "osqp-sparse", "casadi-qpoases"])
 def test_fast_path_backends_agree(fast_problem, make, rel_tol):
-    """Both requests of the first move against daqp; the CasADi backend writes the two-input
-    problem out symbolically (its own authority constraints), so this checks the QP's rows."""
+    """Both requests of the first move against daqp on the two-input QP (authority rows
+    included)."""
     ref = DAQPBackend(fast_problem)
     backend = make(fast_problem)
     pu = fast_problem.n_inputs

@@ -5,9 +5,11 @@ parameter ``p`` is an affine function of the estimate, the requests sent last, t
 (clipped to the requests' ranges) and the reference model's state
 (:meth:`MPCController.parameter_map`, the matrices an ECU implementation needs); (3) the backend
 solves the QP; (4) the first move is projected on the hard limits (or a fallback replaces it);
-then the reference model and the observer are propagated. If the solve fails (infeasible, not converged, or
-the solver raised its own error, :class:`~throttlectl.strategies.mpc.solution.SolverError`) the
-command is the previous plan shifted by one sample, else (no plan left) the demand through a ZV
+then the reference model and the observer are propagated.
+
+If the solve fails (infeasible, not converged, or the solver raised its own error,
+:class:`~throttlectl.strategies.mpc.solution.SolverError`) the command is
+the previous plan shifted by one sample, else (no plan left) the demand through a ZV
 input shaper on the design mode (:mod:`throttlectl.strategies.shapers`), never the raw demand,
 which excites the shuffle. The shaper runs on the demand at every step, solved or not, so its
 state is that of a shaper that has always run and switching to it is bumpless. Any other
@@ -43,8 +45,7 @@ from throttlectl.strategies.mpc.casadi_backend import CasadiBackend
 from throttlectl.strategies.mpc.daqp_backend import DAQPBackend
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, reduce_model
 from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, OSQPOptions
-from throttlectl.strategies.mpc.problem import (MPCProblem, MPCSettings, ParameterMap,
-                                                make_problem)
+from throttlectl.strategies.mpc.problem import MPCSettings, ParameterMap, make_problem
 from throttlectl.strategies.mpc.reference import ReferenceModel
 from throttlectl.strategies.mpc.solution import Solution, SolverError
 from throttlectl.strategies.shapers import InputShaper, zv

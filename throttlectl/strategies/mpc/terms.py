@@ -1,4 +1,4 @@
-"""Cost terms and constraints of a linear MPC (:class:`~throttlectl.strategies.mpc.linear_mpc.LinearMPC`).
+"""Cost terms and constraints of a linear MPC (:class:`~.linear_mpc.LinearMPC`).
 
 Signals are named as in the ``control.StateSpace`` the problem is built from (its
 ``input_labels`` and ``output_labels``). Time convention, with ``u_0..u_{N-1}`` the planned
