@@ -87,22 +87,30 @@ class RowShift:
         return out
 
 
-def row_shift_map(qp: ParametricQP, n_inputs: int, horizon: int,
+def row_shift_map(qp: ParametricQP, blocks: list[tuple[int, int, int]],
                   tol: float = 1e-9) -> RowShift:
-    """Which row of the condensed QP is which other row one sample later.
+    """Which row of the QP is which other row one sample later.
 
-    Row ``j`` is row ``i`` shifted when its input columns ``pu..NU`` are a positive multiple ``c``
-    of row ``i``'s columns ``0..NU-pu`` and its other (slack) columns the same multiple, with
-    the same finite bounds: with the plan shifted (``x_new[t] = x_old[t + 1]``) row ``j``'s
-    constraint ``a_j x_old <= u_j`` reads ``c a_i x_new <= u_j``, so row ``i``'s multiplier is
-    ``c y_j``. Found by comparing rows, not from the builder's layout, so it holds for any
-    condensed :class:`ParametricQP` of a time-invariant problem."""
-    if qp.formulation != "condensed":
-        raise ValueError("row_shift_map needs the condensed formulation")
+    ``blocks``: the time-indexed variables as ``(start, size, horizon)`` (condensed:
+    ``[(0, p, N)]``, the inputs ``u~_0..u~_{N-1}``; sparse also ``(N p, n, N)``, the states
+    ``z~_1..z~_N``). Row ``j`` is row ``i`` shifted when its entries on each block's samples
+    ``1..N-1`` are a positive multiple ``c`` of row ``i``'s on samples ``0..N-2``, its other
+    (slack) columns the same multiple, with the same finite bounds: with the plan shifted
+    (``x_new[t] = x_old[t + 1]``) row ``j``'s constraint ``a_j x_old <= u_j`` reads
+    ``c a_i x_new <= u_j``, so row ``i``'s multiplier is ``c y_j``. Found by comparing rows, not
+    from the builder's layout, so it holds for any :class:`ParametricQP` of a time-invariant
+    problem; ``j`` is searched among the next rows up to the largest block size."""
     A = qp.A.toarray()
-    pu, NU, m = n_inputs, horizon * n_inputs, A.shape[0]
-    head = np.hstack([A[:, :NU - pu], A[:, NU:]])   # row i's pattern, to be found one later
-    tail = np.hstack([A[:, pu:NU], A[:, NU:]])
+    m, nv = A.shape
+    head_cols, tail_cols, timed = [], [], np.zeros(nv, dtype=bool)
+    for start, size, horizon in blocks:
+        head_cols.append(np.arange(start, start + (horizon - 1) * size))
+        tail_cols.append(np.arange(start + size, start + horizon * size))
+        timed[start:start + horizon * size] = True
+    rest = np.flatnonzero(~timed)
+    head = np.hstack([A[:, np.concatenate(head_cols + [rest])]])
+    tail = np.hstack([A[:, np.concatenate(tail_cols + [rest])]])
+    reach = max(size for _, size, _ in blocks)
     fin_l, fin_u = np.isfinite(qp.l0), np.isfinite(qp.u0)
     src, dst, fac = [], [], []
     for i in range(m):
@@ -110,8 +118,8 @@ def row_shift_map(qp: ParametricQP, n_inputs: int, horizon: int,
         na2 = float(a @ a)
         if na2 == 0.0:
             continue
-        for j in sorted({i + 1, i + pu}):
-            if j >= m or fin_l[i] != fin_l[j] or fin_u[i] != fin_u[j]:
+        for j in range(i + 1, min(i + reach, m - 1) + 1):
+            if fin_l[i] != fin_l[j] or fin_u[i] != fin_u[j]:
                 continue
             c = float(a @ tail[j]) / na2
             if c > 0.0 and np.linalg.norm(tail[j] - c * a) <= tol * np.sqrt(na2) * max(1.0, c):

@@ -43,11 +43,11 @@ class OSQPOptions:
     max_iter: int = 4000
     adaptive_rho: bool = True
     rho: float = 1.0
-    scaling: int = 0
+    scaling: int = 0             # condensed; the sparse formulation needs Ruiz (SPARSE_OPTIONS)
     check_termination: int = 25
     time_limit_s: float = 1e10  # [s]; OSQP needs > 0, so "none" is a very large value
     condition: bool = True       # rescale the exact penalties (conditioning.scale_penalties)
-    dual_warm_start: bool = True  # shift the previous dual solution (condensed only)
+    dual_warm_start: bool = True  # shift the previous dual solution one sample
 
     def osqp_settings(self) -> dict:
         """The keyword arguments of ``osqp.OSQP.setup``."""
@@ -56,6 +56,12 @@ class OSQPOptions:
                     adaptive_rho=self.adaptive_rho, rho=self.rho, scaling=self.scaling,
                     check_termination=self.check_termination, time_limit=self.time_limit_s,
                     warm_starting=True)
+
+
+CONDENSED_OPTIONS = OSQPOptions()
+SPARSE_OPTIONS = OSQPOptions(scaling=10)
+"""With the states as variables OSQP needs its own (Ruiz) scaling: without it 5 of 800
+``ex31_1`` steps reach max_iter (with it 1; 2 on ``ex31_1_si``, its tip-in)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +106,8 @@ class OSQPBackend:
     ----------
     problem : MPCProblem
     formulation : {"condensed", "sparse"}
-    options : OSQPOptions
+    options : OSQPOptions or None
+        None: :data:`CONDENSED_OPTIONS` or :data:`SPARSE_OPTIONS`.
 
     Attributes
     ----------
@@ -113,13 +120,15 @@ class OSQPBackend:
     name = "osqp"
 
     def __init__(self, problem: MPCProblem, formulation: str = "condensed",
-                 options: OSQPOptions = OSQPOptions()):
+                 options: OSQPOptions | None = None):
         try:
             import osqp
         except ImportError as exc:  # pragma: no cover - depends on the environment
             raise BackendUnavailable("the 'osqp' backend needs the osqp package "
                                      "(pip install osqp)") from exc
         self._osqp = osqp
+        if options is None:
+            options = SPARSE_OPTIONS if formulation == "sparse" else CONDENSED_OPTIONS
         self.problem = problem
         qp: ParametricQP = problem.qp(formulation)
         self.qp = scale_penalties(qp) if options.condition else qp
@@ -128,8 +137,11 @@ class OSQPBackend:
         self._P = sp.triu(self.qp.H, format="csc")
         self._n_inputs = problem.n_inputs
         self._horizon = problem.settings.horizon
-        self._shift = (row_shift_map(self.qp, self._n_inputs, self._horizon)
-                       if options.dual_warm_start and formulation == "condensed" else None)
+        blocks = [(0, self._n_inputs, self._horizon)]
+        if formulation == "sparse":
+            blocks.append((self._horizon * self._n_inputs, problem.model.n_states,
+                           self._horizon))
+        self._shift = row_shift_map(self.qp, blocks) if options.dual_warm_start else None
         self._solved = osqp.SolverStatus.OSQP_SOLVED
         self._interrupted = osqp.SolverStatus.OSQP_SIGINT
         self.reset()
