@@ -7,16 +7,18 @@ registers, manifold lag, spark fast path as a second input). Each runs the 8 s `
 manoeuvre (800 ECU steps) through :func:`throttlectl.studies.pipeline.run_case`.
 
 Prints one JSON line. Per problem and backend, for a *fresh* controller and for one *re-used*
-(reset by the next run, as a sweep would do):
+(reset by the next run, as a sweep would do), the backends interleaved run by run (A B A B) so
+that the shared machine's load falls on all alike, the load average recorded at start and end:
 
 * ``median_ms``, ``p99_ms``: per-step solve time of the first such run;
 * ``p99_noise_free_ms``: the same closed loop (hence the same QPs) run ``--replays`` times, each
   step's minimum over the replays, then its p99: this machine's 4 ms scheduler quantum
   otherwise dominates any p99;
-* ``max_first_move_error_Nm``: over every step's QP, the largest difference of the backend's
-  first move from daqp's on the same QP (the condensed QP solved exactly);
-* ``solver_failures``, ``inaccurate`` (OSQP "solved inaccurate" statuses), and for OSQP the
-  iteration counts ``iterations_p99`` / ``iterations_max``.
+* ``max_first_move_error_Nm``: over every step's QP of every run, the largest difference of the
+  backend's first move from daqp's on the same QP (the condensed QP solved exactly);
+* ``solver_failures``, ``inaccurate`` (OSQP "solved inaccurate" statuses) over every run's steps,
+  and for OSQP the first run's iteration counts ``iterations_p99`` / ``iterations_max``;
+* ``median_vs_daqp``, ``p99_noise_free_vs_daqp``: ratios to daqp measured in the same run.
 
 Plus ``control_optimal``: python-control's ``control.optimal`` (``solve_ocp``, SLSQP) on the
 ``ex31_1`` problem's reduced model, cost and hard limits, on ``--optimal-steps`` steps of the
@@ -109,12 +111,12 @@ def summary(times: list[np.ndarray], logs: list, reference, pu: int) -> dict:
     steps = min(t.size for t in times)
     best = np.min(np.vstack([t[:steps] for t in times]), axis=0)
     iters = np.array([it for _, _, it in log])
-    statuses = [sol.status for _, sol, _ in log]
+    statuses = [sol.status for lg in logs for _, sol, _ in lg]   # every run's steps
     out = {"median_ms": float(np.median(first)), "p99_ms": float(np.percentile(first, 99)),
            "p99_noise_free_ms": float(np.percentile(best, 99)),
            "median_noise_free_ms": float(np.median(best)),
-           "max_first_move_error_Nm": first_move_error(reference, log, pu),
-           "solver_failures": int(sum(not sol.ok for _, sol, _ in log)),
+           "max_first_move_error_Nm": max(first_move_error(reference, lg, pu) for lg in logs),
+           "solver_failures": int(sum(not sol.ok for lg in logs for _, sol, _ in lg)),
            "inaccurate": int(sum("inaccurate" in s for s in statuses)), "steps": int(first.size)}
     if iters.any():
         out["iterations_median"] = float(np.median(iters))
@@ -123,27 +125,43 @@ def summary(times: list[np.ndarray], logs: list, reference, pu: int) -> dict:
     return out
 
 
-def bench_backend(plant, options, replays: int, reference):
-    """Fresh: ``replays`` new controllers; re-used: the last of them run ``replays`` times more."""
-    fresh_t, fresh_logs = [], []
+def bench_problem(plant, names, replays: int, reference):
+    """Every backend in ``names``, interleaved (A B A B ...) so that the machine's load falls
+    on all alike: per replay, a *fresh* controller of each backend runs once, then each
+    backend's *re-used* controller (run once before the first replay, reset by every run, as a
+    sweep re-uses it) runs again. Returns the entries and the re-used controllers."""
+    reused = {}
+    for name in names:
+        reused[name] = make_controller(plant, BACKENDS[name])
+        run(plant, reused[name])
+    times = {name: {"fresh": [], "reused": []} for name in names}
+    logs = {name: {"fresh": [], "reused": []} for name in names}
     for _ in range(replays):
-        ctl = make_controller(plant, options)
-        t, log = run(plant, ctl)
-        fresh_t.append(t)
-        fresh_logs.append(log)
-    reused_t, reused_logs = [], []
-    for _ in range(replays):
-        t, log = run(plant, ctl)
-        reused_t.append(t)
-        reused_logs.append(log)
-    pu = ctl.model.n_inputs
-    entry = {"fresh": summary(fresh_t, fresh_logs, reference, pu),
-             "reused": summary(reused_t, reused_logs, reference, pu)}
-    inner = ctl.backend
-    if isinstance(inner, OSQPBackend):
-        entry["qp_variables"] = int(inner.qp.n_variables)
-        entry["qp_constraints"] = int(inner.qp.A.shape[0])
-    return ctl, entry
+        for name in names:
+            t, log = run(plant, make_controller(plant, BACKENDS[name]))
+            times[name]["fresh"].append(t)
+            logs[name]["fresh"].append(log)
+            t, log = run(plant, reused[name])
+            times[name]["reused"].append(t)
+            logs[name]["reused"].append(log)
+    entries = {}
+    for name in names:
+        ctl = reused[name]
+        pu = ctl.model.n_inputs
+        entry = {kind: summary(times[name][kind], logs[name][kind], reference, pu)
+                 for kind in ("fresh", "reused")}
+        if isinstance(ctl.backend, OSQPBackend):
+            entry["qp_variables"] = int(ctl.backend.qp.n_variables)
+            entry["qp_constraints"] = int(ctl.backend.qp.A.shape[0])
+        entries[name] = entry
+    if "daqp_condensed" in entries:   # ratios to the peer measured side by side
+        peer = entries["daqp_condensed"]
+        for entry in entries.values():
+            for kind in ("fresh", "reused"):
+                e, d = entry[kind], peer[kind]
+                e["median_vs_daqp"] = e["median_ms"] / d["median_ms"]
+                e["p99_noise_free_vs_daqp"] = e["p99_noise_free_ms"] / d["p99_noise_free_ms"]
+    return entries, reused
 
 
 def control_optimal(problem, params, reference_moves):
@@ -208,24 +226,25 @@ def main(argv=None):
     report = {"controller": "controllers/mpc.toml", "horizon": 30, "ts_s": 0.01,
               "manoeuvre": "ex31_1 (8 s, 800 ECU steps)", "replays": args.replays,
               "problems": {}}
+    report["load_average_start"] = list(os.getloadavg())
+    names = args.backends.split(",")
     for problem in args.problems.split(","):
         plant = load_plant(PROBLEMS[problem])
         ref_ctl = make_controller(plant, BACKENDS["daqp_condensed"])
         reference = DAQPBackend(ref_ctl.problem)
         entries = {"plant": PROBLEMS[problem], "qp_inputs": ref_ctl.model.n_inputs,
-                   "model_states": ref_ctl.model.n_states, "solvers": {}}
-        for name in args.backends.split(","):
-            ctl, entries["solvers"][name] = bench_backend(plant, BACKENDS[name], args.replays,
-                                                          reference)
-            if name == "daqp_condensed":
-                daqp_log = ctl.solve_log
-        if problem == "ex31_1" and args.optimal_steps > 0 and "daqp_condensed" in entries["solvers"]:
-            # control.optimal on the tip-in (limits active) and at cruise.
+                   "model_states": ref_ctl.model.n_states}
+        entries["solvers"], ctls = bench_problem(plant, names, args.replays, reference)
+        if problem == "ex31_1" and args.optimal_steps > 0:
+            # control.optimal on the tip-in (limits active) and at cruise, on daqp's QPs.
+            run(plant, ref_ctl)
+            daqp_log = ref_ctl.solve_log
             picks = [20, 21, 60][: args.optimal_steps]
             params = [daqp_log[k][0] for k in picks]
             moves = [float(daqp_log[k][1].moves[0]) for k in picks]
             entries["solvers"]["control_optimal"] = control_optimal(ref_ctl.problem, params, moves)
         report["problems"][problem] = entries
+    report["load_average_end"] = list(os.getloadavg())
     print(json.dumps(report, allow_nan=False))
 
 
