@@ -31,6 +31,7 @@ Usage: ``python benchmarks/mpc_speed.py [--replays 5] [--optimal-steps 3] [--pro
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -46,7 +47,8 @@ from throttlectl.errors import ControllerFileError  # noqa: E402
 from throttlectl.plant.driveline import load_plant  # noqa: E402
 from throttlectl.strategies.controller_file import load_controller_dict  # noqa: E402
 from throttlectl.strategies.mpc.daqp_backend import DAQPBackend  # noqa: E402
-from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, quiet_stdout  # noqa: E402
+from throttlectl.strategies.mpc.osqp_backend import (CONDENSED_OPTIONS, SPARSE_OPTIONS,  # noqa: E402
+                                                     OSQPBackend, quiet_stdout)
 from throttlectl.studies.case import Case  # noqa: E402
 from throttlectl.studies.pipeline import run_case  # noqa: E402
 
@@ -57,7 +59,17 @@ BACKENDS = {
     "osqp_sparse": dict(backend="osqp", formulation="sparse"),
     "casadi_qpoases": dict(backend="casadi", qp_plugin="qpoases"),
     "casadi_osqp": dict(backend="casadi", qp_plugin="osqp"),
+    # levers, one at a time against the backend's defaults (not in the default list)
+    "osqp_condensed_polished": dict(backend="osqp", osqp=dict(polishing=True)),
+    "osqp_condensed_before": dict(backend="osqp", osqp=dict(
+        eps_abs=1e-6, eps_rel=1e-6, rho=0.1, scaling=10, condition=False,
+        dual_warm_start=False)),
+    "osqp_condensed_no_dual_shift": dict(backend="osqp", osqp=dict(dual_warm_start=False)),
+    "osqp_condensed_unconditioned": dict(backend="osqp", osqp=dict(condition=False)),
+    "osqp_condensed_relative_eps": dict(backend="osqp", osqp=dict(eps_abs=1e-6, eps_rel=1e-6)),
 }
+DEFAULT_BACKENDS = ("daqp_condensed", "osqp_condensed", "osqp_sparse", "casadi_qpoases",
+                    "casadi_osqp")
 
 
 def record(backend) -> list:
@@ -77,11 +89,19 @@ def record(backend) -> list:
 
 
 def make_controller(plant, options):
+    """The bundled MPC with the controller-file ``options``; an ``osqp`` entry (OSQPOptions
+    fields) replaces the OSQP backend's options (variants not reachable from a file)."""
+    options = dict(options)
+    osqp_fields = options.pop("osqp", None)
     table = read_toml(bundled_dir("controllers") / "mpc.toml", ControllerFileError)
     table["parameters"].update(options)
     with quiet_stdout():  # qpOASES prints a banner per instance
         ctl = load_controller_dict(table, plant.modes().shuffle_mode, plant=plant,
                                    source="controllers/mpc.toml")
+    if osqp_fields is not None:
+        form = options.get("formulation", "condensed")
+        base = SPARSE_OPTIONS if form == "sparse" else CONDENSED_OPTIONS
+        ctl.backend = OSQPBackend(ctl.problem, form, dataclasses.replace(base, **osqp_fields))
     ctl.solve_log = record(ctl.backend)
     return ctl
 
@@ -221,7 +241,8 @@ def main(argv=None):
     ap.add_argument("--replays", type=int, default=5)
     ap.add_argument("--optimal-steps", type=int, default=3)
     ap.add_argument("--problems", default=",".join(PROBLEMS))
-    ap.add_argument("--backends", default=",".join(BACKENDS))
+    ap.add_argument("--backends", default=",".join(DEFAULT_BACKENDS),
+                    help=f"comma-separated, of {', '.join(BACKENDS)}")
     args = ap.parse_args(argv)
     report = {"controller": "controllers/mpc.toml", "horizon": 30, "ts_s": 0.01,
               "manoeuvre": "ex31_1 (8 s, 800 ECU steps)", "replays": args.replays,

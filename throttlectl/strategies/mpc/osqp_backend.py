@@ -9,7 +9,8 @@ OSQP is a first-order (ADMM) solver. What makes it fast and exact on the MPC's Q
 * the previous primal solution (shifted by the controller) *and* the dual one, shifted one sample
   here (:func:`~.conditioning.row_shift_map`), start each solve: with the exact primal-dual
   solution as a start every bundled QP stops at OSQP's first termination check (25 iterations);
-* ``rho = 1``, no Ruiz scaling (the QP is already scaled by :mod:`.qp`), polishing on;
+* ``rho = 1``, no Ruiz scaling (the QP is already scaled by :mod:`.qp`), no polishing
+  (:data:`CONDENSED_OPTIONS`);
 * :meth:`reset` sets the solver up again, so a reset controller runs as a fresh one.
 
 :meth:`OSQPBackend.embedded_maps` gives what the solver object is handed, for code generation.
@@ -39,7 +40,7 @@ class OSQPOptions:
 
     eps_abs: float = 1e-5
     eps_rel: float = 0.0
-    polishing: bool = True
+    polishing: bool = False      # condensed: see CONDENSED_OPTIONS
     max_iter: int = 4000
     adaptive_rho: bool = True
     rho: float = 1.0
@@ -59,7 +60,11 @@ class OSQPOptions:
 
 
 CONDENSED_OPTIONS = OSQPOptions()
-SPARSE_OPTIONS = OSQPOptions(scaling=10)
+"""Unpolished: at ``eps_abs = 1e-5`` the first moves lie within 4e-4 N m of daqp's on every
+bundled plant (polished: 1.8e-4) and a step saves the polish's factorisation (measured on
+``ex31_1_si``: noise-free p99 1.04 against 1.24 ms); OSQP's embedded code has no polishing, so
+the generated C follows the same iterations."""
+SPARSE_OPTIONS = OSQPOptions(scaling=10, polishing=True)
 """With the states as variables OSQP needs its own (Ruiz) scaling: without it 5 of 800
 ``ex31_1`` steps reach max_iter (with it 1; 2 on ``ex31_1_si``, its tip-in)."""
 
