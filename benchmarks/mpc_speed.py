@@ -62,7 +62,7 @@ BACKENDS = {
     # levers, one at a time against the backend's defaults (not in the default list)
     "osqp_condensed_polished": dict(backend="osqp", osqp=dict(polishing=True)),
     "osqp_condensed_before": dict(backend="osqp", osqp=dict(
-        eps_abs=1e-6, eps_rel=1e-6, rho=0.1, scaling=10, condition=False,
+        eps_abs=1e-6, eps_rel=1e-6, rho=0.1, scaling=10, condition=False, polishing=True,
         dual_warm_start=False)),
     "osqp_condensed_no_dual_shift": dict(backend="osqp", osqp=dict(dual_warm_start=False)),
     "osqp_condensed_unconditioned": dict(backend="osqp", osqp=dict(condition=False)),
