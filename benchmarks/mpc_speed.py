@@ -47,8 +47,8 @@ from throttlectl.errors import ControllerFileError  # noqa: E402
 from throttlectl.plant.driveline import load_plant  # noqa: E402
 from throttlectl.strategies.controller_file import load_controller_dict  # noqa: E402
 from throttlectl.strategies.mpc.daqp_backend import DAQPBackend  # noqa: E402
-from throttlectl.strategies.mpc.osqp_backend import (CONDENSED_OPTIONS, SPARSE_OPTIONS,  # noqa: E402
-                                                     OSQPBackend, quiet_stdout)
+from throttlectl.strategies.mpc.osqp_backend import (  # noqa: E402
+    CONDENSED_OPTIONS, SPARSE_OPTIONS, OSQPBackend, quiet_stdout)
 from throttlectl.studies.case import Case  # noqa: E402
 from throttlectl.studies.pipeline import run_case  # noqa: E402
 
