@@ -83,7 +83,10 @@ class EmbeddedMaps:
     the parameter's entries ``first_move_reference`` (indices into ``p``).
     ``settings``: the keyword arguments given to ``osqp.OSQP.setup``. Warm start between steps:
     the primal solution shifted by ``n_inputs`` entries over the first ``horizon * n_inputs``
-    (last sample repeated), the dual one by ``dual_shift`` (None: not used)."""
+    (last sample repeated), the dual one by ``dual_shift`` (None: not used). OSQP's generated
+    code has no polishing (``osqp_api.c``: ``#ifndef OSQP_EMBEDDED_MODE``, hence the condensed
+    default without it) and adapts rho only in embedded mode 2: generate with mode 2 for the
+    same iterations."""
 
     P: sp.csc_matrix
     A: sp.csc_matrix
