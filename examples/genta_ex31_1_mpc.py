@@ -18,9 +18,11 @@ The problem (issue 12, item 2), stated exactly:
 
 :func:`closed_loop` runs 200 closed-loop steps on the exact discrete plant from the trim on one
 backend; :func:`run_all` on every backend. OSQP runs with tightened tolerances,
-``eps_abs = eps_rel = 1e-8`` (polishing on, as the package's default): measured max first-move
-difference from daqp over the 200 steps 1.9e-4 N m condensed and sparse; at the package's 1e-6,
-1.3e-3 N m condensed (beyond the 1e-3 the test asks). CasADi's osqp plugin keeps the backend's own
+``eps_abs = eps_rel = 1e-8``, OSQP's Ruiz scaling, rho 0.1 and polishing (the backend's defaults
+are tuned on the reduced 2-state anti-jerk model, unscaled; on this full 16-state model they reach
+OSQP's iteration limit at the reference step): measured max first-move difference from daqp over
+the 200 steps 1.9e-4 N m condensed and sparse; at 1e-6, 1.3e-3 N m condensed (beyond the 1e-3
+the test asks). CasADi's osqp plugin keeps the backend's own
 1e-7 (1.2e-4 N m); qpOASES is exact (1.4e-9 N m).
 
 Usage::
@@ -57,7 +59,8 @@ OUTPUT = "vehicle_accel_radps2"
 INPUT = "engine_torque_Nm"
 BACKENDS = (("daqp", "condensed", None), ("osqp", "condensed", None), ("osqp", "sparse", None),
             ("casadi", "condensed", "qpoases"), ("casadi", "condensed", "osqp"))
-OSQP_OPTIONS = OSQPOptions(eps_abs=1e-8, eps_rel=1e-8, max_iter=20000)
+OSQP_OPTIONS = OSQPOptions(eps_abs=1e-8, eps_rel=1e-8, max_iter=20000, rho=0.1, scaling=10,
+                           polishing=True)  # the full 16-state model needs Ruiz scaling
 
 
 def plant_system() -> tuple[control.StateSpace, float]:

@@ -9,7 +9,9 @@ for the owner module's own once that exists.
 
       p = G_x x + G_u u_prev + G_r u_ref,   z~_0 = P x[:-1] - Z_u u_ref - Z_d d,   d = x[-1]
 
-  (to be replaced by ``MPCController.parameter_map()`` when the MPC module provides it);
+  read from :meth:`~throttlectl.strategies.mpc.controller.MPCController.parameter_map`, the
+  controller's own map (the export covers ``reference_model = "step"``: a reference model
+  with a state of its own is not exported yet);
 * :func:`osqp_maps`: the vectors handed to OSQP, ``q = Q_p p + q0``, ``l = L_p p + l0``,
   ``u = U_p p + u0`` (``+-inf`` clipped to ``+-OSQP_INFTY`` as the osqp Python interface does),
   the first move from OSQP's primal solution (``u_0 = u_ref + x_scale[:p] x_s[:p]``) and the
@@ -42,25 +44,18 @@ class ParameterMap:
 
 
 def parameter_map(controller) -> ParameterMap:
-    """The parameter map of an :class:`~throttlectl.strategies.mpc.controller.MPCController`
-    (reads its reduced model and problem; the observer's state has the load last)."""
-    m = controller.model
-    nz, pu = m.n_states, m.n_inputs
-    na = controller.observer.model.n_states
-    n_p = controller.problem.n_parameters
-    inv = np.linalg.inv(np.eye(nz) - m.A)
-    Zu, Zd = inv @ m.B, inv @ m.E
-    G_x = np.zeros((n_p, na))
-    G_x[:nz, :na - 1] = m.projection
-    G_x[:nz, na - 1] = -Zd
-    G_x[nz + 2 * pu, na - 1] = 1.0
-    G_u = np.zeros((n_p, pu))
-    G_u[nz:nz + pu] = np.eye(pu)
-    G_r = np.zeros((n_p, pu))
-    G_r[:nz] = -Zu
-    G_r[nz:nz + pu] = -np.eye(pu)
-    G_r[nz + pu:nz + 2 * pu] = np.eye(pu)
-    return ParameterMap(G_x, G_u, G_r)
+    """The parameter map of an :class:`~throttlectl.strategies.mpc.controller.MPCController`:
+    its own :meth:`~throttlectl.strategies.mpc.controller.MPCController.parameter_map` (one
+    source of truth), without the reference model's state, which the export does not cover."""
+    from throttlectl.errors import ControllerFileError
+
+    pm = controller.parameter_map()
+    if pm.M_s.size:
+        raise ControllerFileError(controller.name, "parameters.reference_model",
+                                  "the embedded C export covers reference_model = \"step\" "
+                                  "only (a reference model's own state is not exported yet)")
+    return ParameterMap(np.asarray(pm.M_x, float), np.asarray(pm.M_u, float),
+                        np.asarray(pm.M_r, float))
 
 
 @dataclass(frozen=True, eq=False)

@@ -144,10 +144,10 @@ class OSQPBackend:
         self.options = options
         self._P = sp.triu(self.qp.H, format="csc")
         self._n_inputs = problem.n_inputs
-        self._horizon = problem.settings.horizon
+        self._horizon = problem.horizon
         blocks = [(0, self._n_inputs, self._horizon)]
         if formulation == "sparse":
-            blocks.append((self._horizon * self._n_inputs, problem.model.n_states,
+            blocks.append((self._horizon * self._n_inputs, problem.n_states,
                            self._horizon))
         self._shift = row_shift_map(self.qp, blocks) if options.dual_warm_start else None
         self._solved = osqp.SolverStatus.OSQP_SOLVED
@@ -206,7 +206,7 @@ class OSQPBackend:
         qp, pu = self.qp, self._n_inputs
         x_map = np.diag(qp.x_scale)
         first = np.arange(qp.input_slice.start, qp.input_slice.start + pu)
-        n = self.problem.model.n_states
+        n = self.problem.n_states
         return EmbeddedMaps(P=self._P.copy(), A=sp.csc_matrix(qp.A, copy=True),
                             Q_p=qp.Q_p.copy(), q0=qp.q0.copy(), L_p=qp.L_p.copy(),
                             l0=qp.l0.copy(), U_p=qp.U_p.copy(), u0=qp.u0.copy(),

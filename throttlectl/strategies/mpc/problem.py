@@ -185,6 +185,15 @@ class MPCProblem:
         return self.model.n_inputs
 
     @property
+    def n_states(self) -> int:
+        """States of the control model (the sparse formulation's state block per sample)."""
+        return self.model.n_states
+
+    @property
+    def horizon(self) -> int:
+        return self.settings.horizon
+
+    @property
     def n_reference_states(self) -> int:
         return self.reference_model.n_states
 
