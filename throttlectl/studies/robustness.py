@@ -3,7 +3,9 @@
 A study varies named plant-file parameters (:mod:`throttlectl.plant.variation`) over ranges,
 draws samples from them (a seeded Latin hypercube, :class:`scipy.stats.qmc.LatinHypercube`, or a
 full grid), and runs every strategy on every sample through
-:func:`throttlectl.studies.pipeline.run_case`: the plant simulated is the varied one, the plant
+:func:`throttlectl.studies.pipeline.run_case` (in chunks of samples, feedforward strategies
+stepped together over a chunk's varied plants: :mod:`throttlectl.studies.robustness_batch`,
+equal results): the plant simulated is the varied one, the plant
 designed on (``Case.design_plant``) the nominal one at the sample's gear and engine speed, so an
 ``"auto"`` notch keeps the frequency of the car it was tuned on. Samples run on the executors of
 :func:`throttlectl.studies.sweep.run_items` (serial, local processes, Dask).
@@ -237,6 +239,7 @@ def robustness(plant, controllers: Sequence[str], vary: Sequence[str] | None = N
     from throttlectl.studies.families import DEFAULT_COMFORT
     from throttlectl.studies.pipeline import prepare
     from throttlectl.studies.case import Case
+    from throttlectl.studies.robustness_batch import chunks, run_samples
     from throttlectl.studies.sweep import run_items
     from throttlectl.sim.manoeuvres import get_manoeuvre
 
@@ -255,7 +258,12 @@ def robustness(plant, controllers: Sequence[str], vary: Sequence[str] | None = N
                      label=c))
     jobs = [SampleJob(i, p, spec, controllers, manoeuvre, settings, linear)
             for i, p in enumerate(points)]
-    runs = [r for batch in run_items(run_sample, jobs, executor, progress, workers)
+    # Chunks of samples, each run by robustness_batch.run_samples: feedforward strategies stepped
+    # together over the chunk's samples, the others one run_case at a time; progress in samples.
+    parts = chunks(jobs)
+    sizes = iter([len(c) for c in parts])
+    tick = (lambda n: progress(sum(next(sizes) for _ in range(n)))) if progress else None
+    runs = [r for batch in run_items(run_samples, parts, executor, tick, workers, chunksize=1)
             for r in batch]
     names = [r.name for r in ranges]
     results = [summarize(c, [r for r in runs if r["controller"] == c], names, comfort)
