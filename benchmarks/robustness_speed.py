@@ -10,8 +10,11 @@ the linear plant under 10 s) times, each in a fresh interpreter, ::
 
     throttlectl robustness --controllers zv_auto --samples 1000 --linear --executor E --json
 
-for ``E`` = ``serial`` and ``local`` interleaved (serial, local, serial, local: each ratio from
-runs made side by side), with their CPU times and the 1-minute load average after each.
+for ``E`` = ``serial`` and ``local``, and as the peer the same runs made one
+:func:`~throttlectl.studies.robustness.run_sample` (one ``run_case``) at a time in this process,
+interleaved (serial, local, peer, serial, ...: each ratio from runs made side by side), with
+their CPU times and the 1-minute load average after each. The peer's time excludes imports and
+process start; the command's includes them.
 
 Times, wall clock, the command as a user runs it (a fresh interpreter: imports, process pool,
 designs, runs, summary)::
@@ -91,18 +94,42 @@ def time_feedforward(samples: int, executor: str) -> tuple[float, float]:
     return time.perf_counter() - t0, _children_cpu_s() - cpu0
 
 
+def time_feedforward_peer(samples: int) -> tuple[float, float]:
+    """Wall and CPU time [s] of the same study's runs one
+    :func:`~throttlectl.studies.robustness.run_sample` at a time (one ``run_case`` per sample,
+    the nominal designs reused: the study before the batching), serially in this process."""
+    from throttlectl.cli.commands import DEFAULT_PLANT
+    from throttlectl.studies.pipeline import plant_spec
+    from throttlectl.studies.robustness import (DEFAULT_MANOEUVRE, SampleJob, latin_hypercube,
+                                                parameter_ranges, run_sample)
+
+    nominal = plant_spec(DEFAULT_PLANT)
+    ranges, _ = parameter_ranges(nominal, linear=True)
+    jobs = [SampleJob(i, p, nominal, (FEEDFORWARD_CONTROLLER,), DEFAULT_MANOEUVRE, None, True)
+            for i, p in enumerate(latin_hypercube(ranges, samples, seed=0))]
+    run_sample(jobs[0])  # warm-up: imports and the first design are not counted
+    cpu0, t0 = time.process_time(), time.perf_counter()
+    for job in jobs:
+        run_sample(job)
+    return time.perf_counter() - t0, time.process_time() - cpu0
+
+
 def feedforward(samples: int, repeat: int) -> None:
-    runs = {"serial": [], "local": []}
+    """The CLI (serial, local) and the one-case loop, interleaved; ratios per repeat."""
+    runs = {"serial": [], "local": [], "one_case_loop": []}
     for _ in range(repeat):
         for executor in runs:
-            wall, cpu = time_feedforward(samples, executor)
+            wall, cpu = (time_feedforward_peer(samples) if executor == "one_case_loop"
+                         else time_feedforward(samples, executor))
             runs[executor].append({"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
                                    "load_average_1min": round(os.getloadavg()[0], 2)})
     ratios = [round(l["wall_s"] / s["wall_s"], 3) for s, l in zip(runs["serial"], runs["local"])]
+    peer = [{"wall": round(p["wall_s"] / s["wall_s"], 2), "cpu": round(p["cpu_s"] / s["cpu_s"], 2)}
+            for s, p in zip(runs["serial"], runs["one_case_loop"])]
     print(json.dumps({"benchmark": "robustness_speed", "study": "feedforward",
                       "controller": FEEDFORWARD_CONTROLLER, "samples": samples, "linear": True,
                       "cpu_count": os.cpu_count(), **runs, "local_over_serial": ratios,
-                      "target_s": 10.0}))
+                      "one_case_loop_over_serial": peer, "target_s": 10.0}))
 
 
 def main() -> None:

@@ -212,24 +212,31 @@ def _filter_from_rest(tf: control.TransferFunction, t: np.ndarray, u: np.ndarray
     only approximation is that interpolation of the input. With unit DC gain the steady state
     for u[0] gives the output u[0].
     """
-    ss = control.ss(tf)
-    if ss.nstates == 0:
-        return np.asarray(ss.D, dtype=float).item() * u
-    b, a = _foh_filter(tf, float(t[1] - t[0]))
-    zi = scipy.signal.lfilter_zi(b, a) * u[0]
-    y, _ = scipy.signal.lfilter(b, a, u, zi=zi)
+    gain, b, a, zi = _foh_filter(tf, float(t[1] - t[0]))
+    if b is None:
+        return gain * u
+    y, _ = scipy.signal.lfilter(b, a, u, zi=zi * u[0])
     return np.asarray(y, dtype=float)
 
 
-def _foh_filter(tf: control.TransferFunction, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def _foh_filter(tf: control.TransferFunction, dt: float):
+    """``(gain, b, a, zi)`` of ``tf`` discretised (first-order hold) at ``dt`` [s], with the
+    steady state ``zi`` of ``lfilter`` for a unit input; ``(D, None, None, None)`` for a static
+    gain. Cached per transfer function and step: a study scores thousands of runs with the same
+    seat model, and building the state space (python-control) cost 1.4 ms a run."""
     key = (tuple(np.ravel(tf.num[0][0])), tuple(np.ravel(tf.den[0][0])), dt)
     cached = _FOH_CACHE.get(key)
     if cached is None:
         ss = control.ss(tf)
-        a, b, c, d = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
-        ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, d), dt, method="foh")
-        num, den = scipy.signal.ss2tf(ad, bd, cd, dd)
-        cached = _FOH_CACHE[key] = (np.asarray(num[0], dtype=float), np.asarray(den, dtype=float))
+        if ss.nstates == 0:
+            cached = (np.asarray(ss.D, dtype=float).item(), None, None, None)
+        else:
+            a, b, c, d = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+            ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, d), dt, method="foh")
+            num, den = scipy.signal.ss2tf(ad, bd, cd, dd)
+            num, den = np.asarray(num[0], dtype=float), np.asarray(den, dtype=float)
+            cached = (None, num, den, scipy.signal.lfilter_zi(num, den))
+        _FOH_CACHE[key] = cached
     return cached
 
 
