@@ -14,7 +14,9 @@ for ``E`` = ``serial`` and ``local``, and as the peer the same runs made one
 :func:`~throttlectl.studies.robustness.run_sample` (one ``run_case``) at a time in this process,
 interleaved (serial, local, peer, serial, ...: each ratio from runs made side by side), with
 their CPU times and the 1-minute load average after each. The peer's time excludes imports and
-process start; the command's includes them.
+process start; the command's includes them. ``--peer-tree DIR`` also times the command run from
+another checkout (``PYTHONPATH=DIR``, e.g. the main branch before a change), serial and local,
+in the same interleaved sequence.
 
 Times, wall clock, the command as a user runs it (a fresh interpreter: imports, process pool,
 designs, runs, summary)::
@@ -84,13 +86,18 @@ def time_serial_peer(samples: int) -> tuple[float, float]:
 FEEDFORWARD_CONTROLLER = "zv_auto"
 
 
-def time_feedforward(samples: int, executor: str) -> tuple[float, float]:
-    """Wall and CPU time [s] (with the workers') of the one-strategy linear study."""
+def time_feedforward(samples: int, executor: str, tree: str | None = None
+                     ) -> tuple[float, float]:
+    """Wall and CPU time [s] (with the workers') of the one-strategy linear study; ``tree``: a
+    checkout of throttlectl to run it from instead (``PYTHONPATH``), e.g. the code before a
+    change."""
     cmd = [sys.executable, "-m", "throttlectl.cli.main", "robustness", "--controllers",
            FEEDFORWARD_CONTROLLER, "--samples", str(samples), "--linear", "--executor",
            executor, "--json"]
+    env = None if tree is None else {**os.environ, "PYTHONPATH": tree}
     cpu0, t0 = _children_cpu_s(), time.perf_counter()
-    subprocess.run(cmd, capture_output=True, text=True, check=True)
+    # cwd too: "python -m" puts the working directory first on the path
+    subprocess.run(cmd, capture_output=True, text=True, check=True, env=env, cwd=tree)
     return time.perf_counter() - t0, _children_cpu_s() - cpu0
 
 
@@ -114,22 +121,33 @@ def time_feedforward_peer(samples: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - cpu0
 
 
-def feedforward(samples: int, repeat: int) -> None:
-    """The CLI (serial, local) and the one-case loop, interleaved; ratios per repeat."""
+def feedforward(samples: int, repeat: int, peer_tree: str | None = None) -> None:
+    """The CLI (serial, local), the one-case loop and, with ``peer_tree``, the CLI of that
+    checkout (serial, local), interleaved; ratios per repeat."""
     runs = {"serial": [], "local": [], "one_case_loop": []}
+    if peer_tree:
+        runs.update({"peer_tree_serial": [], "peer_tree_local": []})
     for _ in range(repeat):
         for executor in runs:
-            wall, cpu = (time_feedforward_peer(samples) if executor == "one_case_loop"
-                         else time_feedforward(samples, executor))
+            if executor == "one_case_loop":
+                wall, cpu = time_feedforward_peer(samples)
+            elif executor.startswith("peer_tree_"):
+                wall, cpu = time_feedforward(samples, executor[len("peer_tree_"):], peer_tree)
+            else:
+                wall, cpu = time_feedforward(samples, executor)
             runs[executor].append({"wall_s": round(wall, 2), "cpu_s": round(cpu, 2),
                                    "load_average_1min": round(os.getloadavg()[0], 2)})
     ratios = [round(l["wall_s"] / s["wall_s"], 3) for s, l in zip(runs["serial"], runs["local"])]
     peer = [{"wall": round(p["wall_s"] / s["wall_s"], 2), "cpu": round(p["cpu_s"] / s["cpu_s"], 2)}
             for s, p in zip(runs["serial"], runs["one_case_loop"])]
+    tree = {f"peer_tree_{e}_over_{e}": [round(p["wall_s"] / s["wall_s"], 2)
+                                        for s, p in zip(runs[e], runs[f"peer_tree_{e}"])]
+            for e in ("serial", "local") if peer_tree}
     print(json.dumps({"benchmark": "robustness_speed", "study": "feedforward",
                       "controller": FEEDFORWARD_CONTROLLER, "samples": samples, "linear": True,
-                      "cpu_count": os.cpu_count(), **runs, "local_over_serial": ratios,
-                      "one_case_loop_over_serial": peer, "target_s": 10.0}))
+                      "cpu_count": os.cpu_count(), "peer_tree": peer_tree, **runs,
+                      "local_over_serial": ratios, "one_case_loop_over_serial": peer, **tree,
+                      "target_s": 10.0}))
 
 
 def main() -> None:
@@ -138,9 +156,11 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=None)
     parser.add_argument("--executor", default="local")
     parser.add_argument("--study", choices=("strategies", "feedforward"), default="strategies")
+    parser.add_argument("--peer-tree", default=None,
+                        help="feedforward: also time the command from this checkout (PYTHONPATH)")
     args = parser.parse_args()
     if args.study == "feedforward":
-        feedforward(args.samples or 1000, args.repeat)
+        feedforward(args.samples or 1000, args.repeat, args.peer_tree)
         return
     args.samples = args.samples or 64
     cli, cli_cpu, peer, peer_cpu, ratios = [], [], [], [], []

@@ -55,12 +55,17 @@ from throttlectl.strategies.filters.linear import LinearFilter
 def varied_batchable(plant, strategy, manoeuvre, settings: SimulationSettings | None = None
                      ) -> bool:
     """Whether a case can join a batch of :func:`simulate_varied`: a linear :class:`Plant`, a
-    feedforward strategy (None, the pass-through or a :class:`LinearFilter`), a manoeuvre whose
+    feedforward strategy (None, the pass-through or a :class:`LinearFilter` with its own
+    ``reset``/``step``: the low-passes, notches and input shapers), a manoeuvre whose
     phases end on time only, and a torque path whose fast path (if any) stays neutral."""
     if not isinstance(plant, Plant):
         return False
-    if not (strategy is None or type(strategy) is PassThrough
-            or isinstance(strategy, LinearFilter)):
+    # The batch re-implements LinearFilter's reset/step: a subclass that overrides them is not
+    # batched.
+    linear_filter = (isinstance(strategy, LinearFilter)
+                     and type(strategy).step is LinearFilter.step
+                     and type(strategy).reset is LinearFilter.reset)
+    if not (strategy is None or type(strategy) is PassThrough or linear_filter):
         return False
     m = get_manoeuvre(manoeuvre)
     if m.replay is not None or any(ph.until_engine_rpm is not None for ph in m.phases):
