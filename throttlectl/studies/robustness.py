@@ -262,7 +262,7 @@ def robustness(plant, controllers: Sequence[str], vary: Sequence[str] | None = N
     # together over the chunk's samples, the others one run_case at a time; progress in samples.
     parts = chunks(jobs)
     sizes = iter([len(c) for c in parts])
-    tick = (lambda n: progress(sum(next(sizes) for _ in range(n)))) if progress else None
+    tick = (lambda n: progress(sum(next(sizes, 0) for _ in range(n)))) if progress else None
     runs = [r for batch in run_items(run_samples, parts, executor, tick, workers, chunksize=1)
             for r in batch]
     names = [r.name for r in ranges]
