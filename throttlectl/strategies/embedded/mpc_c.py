@@ -29,23 +29,38 @@ import numpy as np
 from throttlectl.strategies.embedded.assemble import design_info, sources
 from throttlectl.strategies.embedded.cwriter import c_number, c_table
 from throttlectl.strategies.embedded.linear_c import limits_c, observer_c
-from throttlectl.strategies.embedded.mpc_maps import osqp_maps, parameter_map
+from throttlectl.strategies.embedded.mpc_maps import parameter_map
 from throttlectl.strategies.embedded.polish_c import polish_c
 
 LIMIT_TOL_Nm = 1e-6  # as throttlectl.strategies.mpc.controller.LIMIT_TOL_Nm
 
 
-def embedded_backend(controller, polishing: bool | None = None):
-    """A fresh condensed OSQP backend (no solve yet) for ``controller``'s problem with its OSQP
-    options (the backend's defaults for another backend), ``polishing`` overriding theirs."""
-    from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, OSQPOptions
+def embedded_backend(controller):
+    """A fresh condensed OSQP backend (no solve yet) for ``controller``'s problem: the
+    controller's own options if it runs OSQP condensed, else the backend's condensed defaults
+    (:data:`~throttlectl.strategies.mpc.osqp_backend.CONDENSED_OPTIONS`)."""
+    from throttlectl.strategies.mpc.osqp_backend import (CONDENSED_OPTIONS, OSQPBackend,
+                                                         OSQPOptions)
 
-    options = getattr(controller.backend, "options", None)
-    if not isinstance(options, OSQPOptions):
-        options = OSQPOptions()
-    if polishing is not None:
-        options = dataclasses.replace(options, polishing=bool(polishing))
+    backend = controller.backend
+    options = getattr(backend, "options", None)
+    if not (isinstance(options, OSQPOptions) and getattr(backend, "formulation", "")
+            == "condensed"):
+        options = CONDENSED_OPTIONS
     return OSQPBackend(controller.problem, "condensed", options)
+
+
+def checked_maps(backend):
+    """``backend.embedded_maps()`` with the layout the C relies on checked: ``x_map``
+    diagonal, the first move the first ``n_inputs`` variables (condensed)."""
+    maps = backend.embedded_maps()
+    scale = np.diag(maps.x_map).copy()
+    pu = maps.n_inputs
+    if np.any(maps.x_map != np.diag(scale)) or np.any(maps.first_move_rows != maps.x_map[:pu]) \
+            or np.any(maps.first_move_offset != maps.x_offset[:pu]):
+        raise ValueError("the embedded MPC expects a diagonal x_map with the first move the "
+                         "first n_inputs variables (OSQP condensed)")
+    return maps, scale
 
 
 def osqp_files(backend, prefix: str) -> dict[str, str]:
@@ -69,6 +84,21 @@ def osqp_files(backend, prefix: str) -> dict[str, str]:
         "#ifdef THROTTLECTL_FLOAT32", "#define OSQP_USE_FLOAT", "#endif", "",
         "#endif /* ifndef OSQP_CONFIGURE_H */", ""])
     return files
+
+
+def _int_table(name: str, values) -> str:
+    values = [int(v) for v in values]
+    return f"static const int {name}[{len(values)}] = {{{', '.join(map(str, values))}}};"
+
+
+def dual_lines(shift, nc: int) -> str:
+    """C lines of :meth:`~throttlectl.strategies.mpc.conditioning.RowShift.apply` on the last
+    dual solution ``s->y_last`` into ``ys``."""
+    lines = f"        for (i = 0; i < {nc}; ++i) ys[i] = s->y_last[i];\n"
+    if shift.clear.size:
+        lines += f"        for (i = 0; i < {shift.clear.size}; ++i) ys[DS_CLEAR[i]] = 0;\n"
+    return lines + (f"        for (i = 0; i < {shift.src.size}; ++i) "
+                    "ys[DS_DST[i]] = DS_FAC[i] * s->y_last[DS_SRC[i]];\n")
 
 
 def _bounds_tables(name: str, Mp: np.ndarray, v0: np.ndarray, R: str) -> list[str]:
@@ -111,10 +141,17 @@ def mpc_parts(controller, backend, P: str) -> dict:
     R = f"{P}_real"
     om = controller.observer.model
     na, pu = om.n_states, om.n_inputs
-    pm, maps = parameter_map(controller), osqp_maps(backend)
+    pm = parameter_map(controller)
+    maps, x_scale = checked_maps(backend)
     n_p = pm.G_x.shape[0]
     nv, nc = maps.q0.size, maps.l0.size
     N = maps.horizon
+    ref_rows = maps.first_move_reference
+    if np.any(pm.G_x[ref_rows] != 0) or np.any(pm.G_u[ref_rows] != 0) \
+            or np.any(pm.G_r[ref_rows] != np.eye(pu)):
+        raise ValueError("the QP parameter's first_move_reference entries are not u_ref")
+    shift = maps.dual_shift
+    dual = shift is not None and shift.src.size > 0
     tables, members, funcs = observer_c(controller.observer, P)
     lt, lf = limits_c(controller.limits, P, na)
     st, sm, sreset, sstep = _shaper_parts(controller.fallback_shaper, R)
@@ -129,12 +166,21 @@ def mpc_parts(controller, backend, P: str) -> dict:
                c_table("QP_QP", maps.Q_p, R), c_table("QP_Q0", maps.q0, R),
                *_bounds_tables("L", maps.L_p, maps.l0, R),
                *_bounds_tables("U", maps.U_p, maps.u0, R),
-               c_table("QP_XSCALE", maps.x_scale, R), *st]
+               "/* physical QP variables x = XSCALE x_s + XOFF (inputs' deviations, slacks) */",
+               c_table("QP_XSCALE", x_scale, R), c_table("QP_XOFF", maps.x_offset, R), *st]
+    if dual:
+        tables += ["/* dual warm start: y0[DST] = FAC y[SRC], y0[CLEAR] = 0, else y0 = y */",
+                   _int_table("DS_SRC", shift.src), _int_table("DS_DST", shift.dst),
+                   c_table("DS_FAC", shift.factor, R)]
+        if shift.clear.size:
+            tables.append(_int_table("DS_CLEAR", shift.clear))
     members += [f"    {R} u_prev[{pu}]; /* requests sent last [N m] */",
                 f"    {R} plan[{N * pu}]; /* last plan u_0..u_N-1 [N m], inputs fastest */",
                 "    int plan_index; /* plan entry sent last */",
                 "    int has_plan;",
                 f"    {R} warm[{nv}]; /* warm start: the last solution shifted (physical) */",
+                *([f"    {R} y_last[{nc}]; /* OSQP's last dual solution */"] if dual
+                  else []),
                 "    int has_warm;", *sm,
                 "    long solver_failures; /* QPs OSQP did not solve */",
                 "    long fallback_shifted; /* steps sent from the previous plan */",
@@ -161,7 +207,8 @@ def mpc_parts(controller, backend, P: str) -> dict:
              + "    obs_reset(s, demand_Nm, engine_speed_radps, req);\n")
     tol = c_number(LIMIT_TOL_Nm)
     step = (f"    {R} y[2], ref[{pu}], p[{n_p}], u[{pu}], safe[{pu}], excess = 0;\n"
-            f"    OSQPFloat q[{nv}], l[{nc}], ub[{nc}], ws[{nv}];\n"
+            f"    OSQPFloat q[{nv}], l[{nc}], ub[{nc}], ws[{nv}]"
+            + (f", ys[{nc}];\n" if dual else ";\n") +
             "    int i, ok = 1;\n"
             "    y[0] = engine_speed_radps;\n    y[1] = wheel_speed_radps;\n"
             "    obs_correct(s, y);\n"
@@ -176,14 +223,16 @@ def mpc_parts(controller, backend, P: str) -> dict:
             f"        mat_vec(l, QP_LP, p, {nc}, {n_p});\n"
             f"        mat_vec(ub, QP_UP, p, {nc}, {n_p});\n"
             f"        for (i = 0; i < {nc}; ++i) {{\n"
-            "            l[i] = QP_LFREE[i] ? -OSQP_INFTY : l[i] + QP_L0[i];\n"
-            "            ub[i] = QP_UFREE[i] ? OSQP_INFTY : ub[i] + QP_U0[i];\n"
+            "            /* as the osqp Python interface: clipped to +-OSQP_INFTY */\n"
+            "            l[i] = QP_LFREE[i] ? -OSQP_INFTY : max2(l[i] + QP_L0[i], -OSQP_INFTY);\n"
+            "            ub[i] = QP_UFREE[i] ? OSQP_INFTY : min2(ub[i] + QP_U0[i], OSQP_INFTY);\n"
             "        }\n"
             f"        if (osqp_update_data_vec(&{P}_solver, q, l, ub)) ok = 0;\n"
             "    }\n"
             "    if (ok && s->has_warm) {\n"
-            f"        for (i = 0; i < {nv}; ++i) ws[i] = s->warm[i] / QP_XSCALE[i];\n"
-            f"        if (osqp_warm_start(&{P}_solver, ws, OSQP_NULL)) ok = 0;\n"
+            f"        for (i = 0; i < {nv}; ++i) ws[i] = (s->warm[i] - QP_XOFF[i]) / QP_XSCALE[i];\n"
+            + (dual_lines(shift, nc) if dual else "") +
+            f"        if (osqp_warm_start(&{P}_solver, ws, {'ys' if dual else 'OSQP_NULL'})) ok = 0;\n"
             "    }\n"
             "    if (ok) {\n"
             f"        const OSQPFloat *xs = {P}_solver.solution->x;\n"
@@ -196,7 +245,9 @@ def mpc_parts(controller, backend, P: str) -> dict:
             f"        if ({P}_solver.info->status_val != OSQP_SOLVED) ok = 0;\n"
             f"        for (i = 0; ok && i < {nv}; ++i) if (!isfinite(xs[i])) ok = 0;\n"
             "        if (ok) {\n"
-            f"            for (i = 0; i < {nv}; ++i) s->warm[i] = xs[i] * QP_XSCALE[i];\n"
+            f"            for (i = 0; i < {nv}; ++i) s->warm[i] = xs[i] * QP_XSCALE[i] + QP_XOFF[i];\n"
+            + (f"            for (i = 0; i < {nc}; ++i) s->y_last[i] = {P}_solver.solution->y[i];\n"
+               if dual else "") +
             f"            for (i = 0; i < {N * pu}; ++i) s->plan[i] = ref[i % {pu}] + s->warm[i];\n"
             f"            for (i = 0; i < {(N - 1) * pu}; ++i) s->warm[i] = s->warm[i + {pu}];\n"
             "            s->has_plan = 1;\n            s->has_warm = 1;\n"
