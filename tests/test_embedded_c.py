@@ -6,16 +6,15 @@ run through ctypes as the strategy of :func:`throttlectl.studies.pipeline.run_ca
 strategy fed the same inputs every sample (:class:`~throttlectl.strategies.embedded.sil.LockStep`):
 the commands sent are the C's, and every sample's requests are compared.
 
-Tolerances. float64: 1e-6 N m (measured 2e-11 for active damping and LQG). float32: 1e-2 N m
+Tolerances. float64: 1e-6 N m (measured 2e-11 for active damping and LQG; the MPC on OSQP's
+generated code 1e-11 on ``genta_ex31_1_si`` and 6e-11 on ``genta_ex31_1``, with the same ADMM
+iteration count as the Python solver on every step; the Python MPC's own change under a 1-ulp
+change of a measured speed is 1.6e-11 / 1e-10 N m). float32: 1e-2 N m
 (measured 1.5e-3): float's unit roundoff 6e-8 on the observer's 157 rad/s engine speed is a
 ~1e-5 rad/s quantisation of every speed state; the LQ gains and the Smith predictor's PD (Kp =
 10 N m s/rad) turn it into 1e-4..1e-3 N m, and the observer's integrating load state lets it
-wander a few times that over 400 samples. The MPC (OSQP backend): the Python strategy is itself
-not reproducible to 1e-6 N m once a solve takes its ~1000 ADMM iterations with the polished
-answer rejected: a relative 1e-15 change of one measured speed moves its command by ~8e-4 N m
-(measured here, :func:`python_self_sensitivity`). So the test asserts exactness (1e-8 N m) up to
-the first such solve, the whole run within 4 times the Python's own 1-ulp sensitivity, and keeps
-the 1e-6 target as a strict xfail until the OSQP conditioning work lands.
+wander a few times that over 400 samples. The float32 MPC compiles (tested) but OSQP does not
+reach ``eps_abs = 1e-5`` in float (README "Embedded C"): no SIL tolerance is claimed for it.
 """
 
 from __future__ import annotations
@@ -116,7 +115,7 @@ def test_float32_within_stated_tolerance(tmp_path_factory, controller):
     assert 1e-9 < diff.max() <= 1e-2  # float32 really is in use, and close (module docstring)
 
 
-def python_self_sensitivity(relative: float = 1e-15) -> float:
+def python_self_sensitivity(plant=PLANT, relative: float = 1e-15) -> float:
     """Largest change of the Python OSQP MPC's command when the measured engine speed is
     changed by ``relative`` (about one ulp) every sample [N m]."""
 
@@ -133,42 +132,80 @@ def python_self_sensitivity(relative: float = 1e-15) -> float:
             m["engine_speed_radps"] = m["engine_speed_radps"] * (1.0 + relative)
             return self.inner.step(demand, m)
 
-    a = design(mpc_osqp_definition()).strategy
-    b = design(mpc_osqp_definition()).strategy
-    diff, _ = lockstep_run(Perturbed(a), b)
+    a = design(mpc_osqp_definition(), plant).strategy
+    b = design(mpc_osqp_definition(), plant).strategy
+    diff, _ = lockstep_run(Perturbed(a), b, plant)
     return float(diff.max())
 
 
-@pytest.fixture(scope="module")
-def mpc_run(tmp_path_factory):
-    compiled, reference = build(tmp_path_factory, mpc_osqp_definition())
-    assert reference.backend.name == "osqp" and reference.backend.options.polishing
-    diff, result = lockstep_run(compiled, reference)
-    return compiled, reference, diff, result
+class IterationLockStep(LockStep):
+    """LockStep that also records each sample's ADMM iterations, (Python, C)."""
+
+    def reset(self, demand_Nm, measurement):
+        super().reset(demand_Nm, measurement)
+        self.iterations: list[tuple[int, int]] = []
+
+    def step(self, demand_Nm, measurement):
+        got = super().step(demand_Nm, measurement)
+        self.iterations.append((int(self.reference.backend.last_iterations),
+                                int(self.compiled.counters()["last_iterations"])))
+        return got
 
 
-def test_mpc_exact_until_the_first_unreproducible_solve(mpc_run):
-    compiled, reference, diff, _ = mpc_run
-    # Samples 0..119 hold the pre-roll and the tip-in's first solves (up to 1775 ADMM
-    # iterations, polished and rejected polishes among them): observer, parameter, OSQP's
-    # vectors, warm start and the polish reimplementation agree to rounding there.
-    assert diff[:120].max() <= 1e-8, (diff[:120].max(), int(np.argmax(diff[:120])))
+@pytest.fixture(scope="module", params=[PLANT, "genta_ex31_1"])
+def mpc_run(request, tmp_path_factory):
+    plant = request.param
+    compiled, reference = build(tmp_path_factory, mpc_osqp_definition(), plant)
+    options = reference.backend.options
+    assert reference.backend.name == "osqp" and reference.backend.formulation == "condensed"
+    assert not options.polishing and options.adaptive_rho and options.dual_warm_start
+    loop = IterationLockStep(compiled, reference)
+    result = run_case(Case(plant, strategy=loop, manoeuvre=MANOEUVRE))
+    assert result.healthy, result.health
+    return compiled, reference, np.array(loop.differences_Nm), np.array(loop.iterations), plant
+
+
+def test_mpc_float64_matches_python_to_1e_6(mpc_run):
+    """Issue 12 item 5: the compiled MPC's command within 1e-6 N m of the Python OSQP MPC's at
+    every sample (measured: 1e-11 on genta_ex31_1_si, 6e-11 on genta_ex31_1)."""
+    compiled, reference, diff, _, _ = mpc_run
+    assert diff.size == round(4.0 / reference.sample_time_s)
+    assert diff.max() <= 1e-6, (diff.max(), int(np.argmax(diff)))
     c = compiled.counters()
     assert c["solver_failures"] == reference.solver_failures
+    assert c["fallback_shifted"] == reference.fallback_shifted
     assert c["fallback_shaped"] == reference.fallback_shaped
+    assert c["constraint_violations"] == reference.constraint_violations
+    assert c["projections"] == reference.projections
 
 
-def test_mpc_within_the_python_strategys_own_reproducibility(mpc_run):
-    _, _, diff, _ = mpc_run
-    own = python_self_sensitivity()
-    assert own > 1e-6  # the premise of the tolerance (module docstring)
-    assert diff.max() <= 4.0 * own, (diff.max(), own)
+def test_mpc_follows_the_python_solver_iteration_for_iteration(mpc_run):
+    """Same ADMM iterations on every step (embedded mode 2 adapts rho as the Python solver, the
+    primal and dual warm starts are the backend's), including the tip-in/tip-out solves that
+    need hundreds of them."""
+    _, _, _, iterations, _ = mpc_run
+    mismatch = np.flatnonzero(iterations[:, 0] != iterations[:, 1])
+    assert mismatch.size == 0, (mismatch[:5], iterations[mismatch[:5]])
+    assert iterations[:, 0].max() >= 200      # the hard solves are in the run
+    assert np.median(iterations[:, 0]) <= 50  # the warm starts work (25 = first check)
 
 
-@pytest.mark.xfail(strict=True, reason="the OSQP MPC is not reproducible to 1e-6 N m under "
-                   "1-ulp input changes (ill-conditioned condensed QP, issue 12 item 3)")
-def test_mpc_float64_matches_python_to_1e_6(mpc_run):
-    assert mpc_run[2].max() <= 1e-6
+def test_mpc_tolerance_is_above_the_python_strategys_own_reproducibility(mpc_run):
+    """The premise of comparing at 1e-6 N m: the Python strategy itself moves by far less
+    (measured 1.6e-11 and 1e-10 N m) when a measured speed changes by one ulp."""
+    own = python_self_sensitivity(mpc_run[4])
+    assert own <= 1e-8, own
+
+
+def test_mpc_export_of_a_polishing_backend_is_an_error():
+    from throttlectl.errors import ControllerFileError
+    from throttlectl.strategies.embedded import strategy_sources
+    from throttlectl.strategies.mpc.osqp_backend import OSQPBackend, OSQPOptions
+
+    ctrl = design(mpc_osqp_definition()).strategy
+    ctrl.backend = OSQPBackend(ctrl.problem, "condensed", OSQPOptions(polishing=True))
+    with pytest.raises(ControllerFileError, match="polishing"):
+        strategy_sources(ctrl, "thr")
 
 
 def test_parameter_map_is_the_controllers_parameter():

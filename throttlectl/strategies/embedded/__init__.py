@@ -10,8 +10,8 @@ authority; the MPC's fallbacks). Modules, one concept each:
 * :mod:`.cwriter`: numbers, tables, helpers, atomic 0644 files;
 * :mod:`.linear_c`: observer, request limits, active damping, LQG;
 * :mod:`.assemble`: header and source of one strategy (the C API);
-* :mod:`.mpc_maps`: the MPC's affine maps (parameter from the observer state, OSQP's vectors);
-* :mod:`.mpc_c`: the MPC, with OSQP's generated solver;
+* :mod:`.mpc_maps`: the MPC's parameter map (from the observer state);
+* :mod:`.mpc_c`: the MPC, with OSQP's generated solver on the backend's ``embedded_maps``;
 * :mod:`.sil`: compiling an export and running it through ctypes (software in the loop).
 """
 

@@ -4,33 +4,36 @@ projection on the hard limits, step for step as the Python strategy with the OSQ
 
 Each sample: the observer's correction; ``u_ref`` (the demand clipped to each request's range)
 and ``p = G_x x + G_u u_prev + G_r u_ref`` (:func:`.mpc_maps.parameter_map`); OSQP's vectors
-``q, l, u`` affine in ``p`` (:func:`.mpc_maps.osqp_maps`), handed to the generated solver with
-``osqp_update_data_vec`` (the matrices never change), warm started at the previous solution
-shifted by one sample; on success the plan ``u_ref + x_scale x_s`` and its first move, else the
-previous plan shifted, else the demand through the fallback ZV shaper (which runs every step);
-the projection on the hard limits, counted; the observer's prediction.
+``q, l, u`` affine in ``p``, handed to the generated solver with ``osqp_update_data_vec`` (the
+matrices never change); the warm start as the backend's: the previous primal solution shifted by
+one sample (last sample repeated) and the previous dual one shifted by the backend's
+:class:`~throttlectl.strategies.mpc.conditioning.RowShift`; on success the plan
+``u_ref + x_scale x_s + x_offset`` and its first move, else the previous plan shifted, else the
+demand through the fallback ZV shaper (which runs every step); the projection on the hard
+limits, counted; the observer's prediction. Every map, setting and the shift come from
+:meth:`~throttlectl.strategies.mpc.osqp_backend.OSQPBackend.embedded_maps` (one source of truth).
 
 OSQP's code generation (``osqp.OSQP.codegen``, parameters ``"matrices"``: embedded mode 2, which
 keeps the adaptive rho of the Python solver) writes the solver's whole workspace as static data.
-Its embedded modes have **no solution polishing**, so the C reproduces the Python strategy whose
-OSQP backend runs with ``polishing = False`` (every other setting as the backend's); against the
-polished backend it differs by the ADMM tolerance (measured and stated in the README). The
-generated workspace is one global (``P_solver``): one MPC instance per export.
+Its embedded modes have no solution polishing; the backend's condensed default does not polish
+either, so the C follows the Python solver iteration for iteration (measured: the same ADMM
+iteration count on every step, commands within 1e-10 N m; README "Embedded C"). A backend that
+polishes has no exact export (an error). The generated workspace is one global
+(``P_solver``): one MPC instance per export.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from throttlectl.strategies.embedded.assemble import design_info, sources
-from throttlectl.strategies.embedded.cwriter import c_number, c_table
+from throttlectl.errors import ControllerFileError
+from throttlectl.strategies.embedded.cwriter import EXPORT_SOURCE, c_number, c_table
 from throttlectl.strategies.embedded.linear_c import limits_c, observer_c
 from throttlectl.strategies.embedded.mpc_maps import parameter_map
-from throttlectl.strategies.embedded.polish_c import polish_c
 
 LIMIT_TOL_Nm = 1e-6  # as throttlectl.strategies.mpc.controller.LIMIT_TOL_Nm
 
@@ -58,8 +61,14 @@ def checked_maps(backend):
     pu = maps.n_inputs
     if np.any(maps.x_map != np.diag(scale)) or np.any(maps.first_move_rows != maps.x_map[:pu]) \
             or np.any(maps.first_move_offset != maps.x_offset[:pu]):
-        raise ValueError("the embedded MPC expects a diagonal x_map with the first move the "
-                         "first n_inputs variables (OSQP condensed)")
+        raise ControllerFileError(EXPORT_SOURCE, "backend", "the embedded MPC expects a "
+                                  "diagonal x_map with the first move the first n_inputs "
+                                  "variables (OSQP condensed)")
+    if maps.settings.get("polishing"):
+        raise ControllerFileError(EXPORT_SOURCE, "backend", "OSQP's generated code has no "
+                                  "polishing, so an OSQP backend that polishes has no exact C "
+                                  "export: set OSQPOptions(polishing=False) (the condensed "
+                                  "default)")
     return maps, scale
 
 
@@ -149,16 +158,13 @@ def mpc_parts(controller, backend, P: str) -> dict:
     ref_rows = maps.first_move_reference
     if np.any(pm.G_x[ref_rows] != 0) or np.any(pm.G_u[ref_rows] != 0) \
             or np.any(pm.G_r[ref_rows] != np.eye(pu)):
-        raise ValueError("the QP parameter's first_move_reference entries are not u_ref")
+        raise ControllerFileError(EXPORT_SOURCE, "backend", "the QP parameter's "
+                                  "first_move_reference entries are not u_ref")
     shift = maps.dual_shift
     dual = shift is not None and shift.src.size > 0
     tables, members, funcs = observer_c(controller.observer, P)
     lt, lf = limits_c(controller.limits, P, na)
     st, sm, sreset, sstep = _shaper_parts(controller.fallback_shaper, R)
-    polishing = bool(maps.settings["polishing"])
-    if polishing:
-        st_ = backend.solver.settings
-        funcs = funcs + [polish_c(P, nv, nc, float(st_.delta), int(st_.polish_refine_iter))]
     tables += [*lt, "/* QP parameter p = G_x x + G_u u_prev + G_r u_ref */",
                c_table("MPC_GX", pm.G_x, R), c_table("MPC_GU", pm.G_u, R),
                c_table("MPC_GR", pm.G_r, R),
@@ -189,14 +195,13 @@ def mpc_parts(controller, backend, P: str) -> dict:
                 "    long projections; /* commands the hard limits changed */",
                 f"    {R} max_violation_Nm;",
                 "    long last_iterations; /* ADMM iterations of the last solve */",
-                "    long last_status; /* OSQP status_val of the last solve */",
-                "    long last_polish; /* 1 polished, 0 polish rejected, -1 no active set */"]
+                "    long last_status; /* OSQP status_val of the last solve */"]
     reset = (f"    {R} req[{pu}];\n"
              "    int i;\n"
              "    s->solver_failures = s->fallback_shifted = s->fallback_shaped = 0;\n"
              "    s->constraint_violations = s->projections = 0;\n"
              "    s->max_violation_Nm = 0;\n"
-             "    s->last_iterations = 0;\n    s->last_status = 0;\n    s->last_polish = 0;\n"
+             "    s->last_iterations = 0;\n    s->last_status = 0;\n"
              "    s->has_plan = s->has_warm = 0;\n    s->plan_index = 0;\n"
              "    /* a fresh solver, as the Python backend's reset: initial rho, zero iterates */\n"
              f"    osqp_update_rho(&{P}_solver, ({R}){c_number(maps.settings['rho'])});\n"
@@ -230,22 +235,22 @@ def mpc_parts(controller, backend, P: str) -> dict:
             f"        if (osqp_update_data_vec(&{P}_solver, q, l, ub)) ok = 0;\n"
             "    }\n"
             "    if (ok && s->has_warm) {\n"
-            f"        for (i = 0; i < {nv}; ++i) ws[i] = (s->warm[i] - QP_XOFF[i]) / QP_XSCALE[i];\n"
+            f"        for (i = 0; i < {nv}; ++i)\n"
+            "            ws[i] = (s->warm[i] - QP_XOFF[i]) / QP_XSCALE[i];\n"
             + (dual_lines(shift, nc) if dual else "") +
-            f"        if (osqp_warm_start(&{P}_solver, ws, {'ys' if dual else 'OSQP_NULL'})) ok = 0;\n"
+            f"        if (osqp_warm_start(&{P}_solver, ws, {'ys' if dual else 'OSQP_NULL'}))"
+            " ok = 0;\n"
             "    }\n"
             "    if (ok) {\n"
             f"        const OSQPFloat *xs = {P}_solver.solution->x;\n"
             f"        if (osqp_solve(&{P}_solver)) ok = 0;\n"
-            + (f"        if (ok && {P}_solver.info->status_val == OSQP_SOLVED) "
-               "s->last_polish = polish();\n"
-               if polishing else "") +
             f"        s->last_iterations = (long){P}_solver.info->iter;\n"
             f"        s->last_status = (long){P}_solver.info->status_val;\n"
             f"        if ({P}_solver.info->status_val != OSQP_SOLVED) ok = 0;\n"
             f"        for (i = 0; ok && i < {nv}; ++i) if (!isfinite(xs[i])) ok = 0;\n"
             "        if (ok) {\n"
-            f"            for (i = 0; i < {nv}; ++i) s->warm[i] = xs[i] * QP_XSCALE[i] + QP_XOFF[i];\n"
+            f"            for (i = 0; i < {nv}; ++i)\n"
+            "                s->warm[i] = xs[i] * QP_XSCALE[i] + QP_XOFF[i];\n"
             + (f"            for (i = 0; i < {nc}; ++i) s->y_last[i] = {P}_solver.solution->y[i];\n"
                if dual else "") +
             f"            for (i = 0; i < {N * pu}; ++i) s->plan[i] = ref[i % {pu}] + s->warm[i];\n"
@@ -294,12 +299,12 @@ def mpc_sources(controller, prefix: str, design=None, precision: str = "float64"
     backend = embedded_backend(controller)
     parts = mpc_parts(controller, backend, prefix)
     settings = parts["settings"]
-    polish = ("OSQP's polishing reimplemented with static memory" if settings["polishing"]
-              else "no polishing, as the backend")
     extra = {"QP solver": (f"OSQP {_osqp_version()} generated code (embedded mode 2: vectors "
-                           f"q, l, u updated each step, adaptive rho; {polish}), condensed "
-                           f"QP, horizon {controller.settings.horizon}; Python backend of the "
-                           f"controller: {getattr(controller.backend, 'name', '?')}"),
+                           "q, l, u updated each step, adaptive rho, no polishing, as the "
+                           f"backend), condensed QP, horizon {controller.settings.horizon}; "
+                           "warm start: the last primal and dual solutions shifted one sample, "
+                           "as the backend; Python backend of the controller: "
+                           f"{getattr(controller.backend, 'name', '?')}"),
              "OSQP settings": settings,
              "build": ("gcc -std=c99 -Wall -Wextra -Werror -Iosqp/inc/public -Iosqp/inc/private "
                        "-Iosqp (OSQP's own sources: add -Wno-empty-body "

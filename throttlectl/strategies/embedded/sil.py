@@ -29,7 +29,7 @@ OSQP_RELAXED = ("-Wno-empty-body", "-Wno-missing-field-initializers", "-Wno-pare
 
 
 MPC_COUNTERS = ("solver_failures", "fallback_shifted", "fallback_shaped", "constraint_violations",
-                "projections", "max_violation_Nm", "last_iterations", "last_status", "last_polish")
+                "projections", "max_violation_Nm", "last_iterations", "last_status")
 """The MPC state's counters :meth:`CompiledStrategy.counters` reads."""
 
 
