@@ -10,8 +10,10 @@ free": this machine's scheduler quantum otherwise dominates a tail), then its me
 
 The C is called through ctypes: ``ctypes_call_us`` (a call of an empty C function, the shim's
 ``sizeof``, measured the same way) is part of every C figure; ``c_step_median_us`` subtracts it.
-Prints one JSON line with the load (``os.getloadavg``) beside the figures; compare within one
-run (the ratio ``python_over_c``), the machine is shared.
+For the MPC also the ADMM iterations per step of the Python backend and of the C (read from its
+counters in the lock-step run): equal on every step when the C follows the Python solver.
+Prints one JSON line with the load (``os.getloadavg``, at the start and the end) beside the
+figures; compare within one run (the ratio ``python_over_c``), the machine is shared.
 
 Usage: ``python benchmarks/embedded_speed.py [--replays 5] [--strategies active_damping,lqg,mpc]``.
 """
@@ -51,15 +53,25 @@ def definition(name: str):
 
 
 class Recorder(LockStep):
-    """LockStep that keeps every sample's inputs."""
+    """LockStep that keeps every sample's inputs (and, for the MPC, the ADMM iterations of the
+    Python backend and of the C, per step)."""
+
+    def __init__(self, compiled, reference, iterations=False):
+        super().__init__(compiled, reference)
+        self._count = iterations
 
     def reset(self, demand_Nm, measurement):
         super().reset(demand_Nm, measurement)
         self.inputs = [(float(demand_Nm), dict(measurement))]
+        self.iterations = []
 
     def step(self, demand_Nm, measurement):
         self.inputs.append((float(demand_Nm), dict(measurement)))
-        return super().step(demand_Nm, measurement)
+        got = super().step(demand_Nm, measurement)
+        if self._count:
+            self.iterations.append((int(self.reference.backend.last_iterations),
+                                    int(self.compiled.counters()["last_iterations"])))
+        return got
 
 
 def stats(per_sample_ns: np.ndarray) -> dict:
@@ -76,7 +88,7 @@ def bench(name: str, replays: int, work: str) -> dict:
     py = prepare(Case(PLANT, strategy=definition(name), label=label)).strategy
     n = 2 if py.uses_fast_path else 1
     c = CompiledStrategy(lib, "thr", n, py.sample_time_s)
-    rec = Recorder(c, py)
+    rec = Recorder(c, py, iterations=name == "mpc")
     run_case(Case(PLANT, strategy=rec, manoeuvre="tip_in_tip_out"))
     (d0, m0), steps = rec.inputs[0], rec.inputs[1:]
     raw = [(d, m["engine_speed_radps"], m["wheel_speed_radps"]) for d, m in steps]
@@ -102,7 +114,14 @@ def bench(name: str, replays: int, work: str) -> dict:
             size()
             t_call[r, k] = clock() - t0
     sp, sc, call = stats(t_py), stats(t_c), stats(t_call)
-    return {"python_step": sp, "c_step_via_ctypes": sc, "ctypes_call_us": call["median_us"],
+    extra = {}
+    if rec.iterations:
+        it = np.array(rec.iterations)
+        extra = {"admm_iterations_median": float(np.median(it[:, 0])),
+                 "admm_iterations_p99": float(np.percentile(it[:, 0], 99)),
+                 "admm_iterations_max": int(it[:, 0].max()),
+                 "steps_with_different_iterations": int(np.sum(it[:, 0] != it[:, 1]))}
+    return {**extra, "python_step": sp, "c_step_via_ctypes": sc, "ctypes_call_us": call["median_us"],
             "c_step_median_us": sc["median_us"] - call["median_us"],
             "python_over_c": sp["median_us"] / max(sc["median_us"] - call["median_us"], 1e-3),
             "max_command_difference_Nm": float(np.max(rec.differences_Nm)),
@@ -114,11 +133,13 @@ def main(argv=None) -> None:
     ap.add_argument("--replays", type=int, default=5)
     ap.add_argument("--strategies", default="active_damping,lqg,mpc")
     args = ap.parse_args(argv)
+    load_start = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="throttlectl-embedded-bench-") as work:
         results = {name: bench(name, args.replays, work)
                    for name in args.strategies.split(",") if name}
     print(json.dumps({"plant": PLANT, "manoeuvre": "tip_in_tip_out", "replays": args.replays,
-                      "load_avg_1min": os.getloadavg()[0], "results": results}))
+                      "cpus": os.cpu_count(), "load_avg_1min_start": load_start,
+                      "load_avg_1min_end": os.getloadavg()[0], "results": results}))
 
 
 if __name__ == "__main__":
