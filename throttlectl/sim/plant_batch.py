@@ -226,7 +226,7 @@ def _simulate_varied(plants, strategies, manoeuvre, settings):
         raise SimulationError("simulate_varied: the plants have different states (one plant "
                               "file's variations only)")
     n = ref.n_states
-    engine, vehicle = ref.engine_speed_index, ref._vehicle_index
+    vehicle = ref._vehicle_index
     W_T = np.stack([s._stepping.combined.T for s in sims])        # (m, n + S + 1, S n)
     drag = _drag(sims, settings.road_load, vehicle)
 
