@@ -230,13 +230,15 @@ def test_constant_parameter_has_no_rho():
 
 # ---- running --------------------------------------------------------------------------------
 def test_reused_nominal_design_gives_the_numbers_of_a_fresh_one(si, monkeypatch):
-    monkeypatch.setattr(rb, "_DESIGNS", {})
+    from throttlectl.studies import robustness_batch
+
+    monkeypatch.setattr(robustness_batch, "_DESIGNS", {})
     jobs = [rb.SampleJob(i, {"clutch.stiffness_Nm_per_rad": k, "vehicle.mass_kg": m}, si,
                          ("active_damping", "mpc"), "tip_in_tip_out")
             for i, (k, m) in enumerate([(700.0, 1300.0), (1200.0, 1000.0)])]
     fresh = [r for j in jobs for r in rb.run_sample(j, reuse_designs=False)]
     reused = [r for j in jobs for r in rb.run_sample(j)]  # the second runs the first's designs
-    assert len(rb._DESIGNS) == 2
+    assert len(robustness_batch._DESIGNS) == 2
     for a, b in zip(fresh, reused):
         assert a["healthy"] == b["healthy"]
         np.testing.assert_array_equal(list(a["scores"].values()), list(b["scores"].values()))

@@ -39,6 +39,7 @@ import numpy as np
 
 from throttlectl.errors import PlantFileError, SimulationError
 from throttlectl.io.provenance import json_number, json_numbers, package_versions
+from throttlectl.studies.robustness_batch import nominal_design
 from throttlectl.studies.sampling import grid, latin_hypercube
 
 __all__ = ["DEFAULT_MANOEUVRE", "DEFAULT_VARY", "HIGHER_IS_BETTER", "RobustnessResult",
@@ -136,47 +137,6 @@ class SampleJob:
     manoeuvre: Any
     settings: Any = None
     linear: bool = False
-
-
-#: Nominal designs kept per process (see :func:`nominal_design`).
-DESIGN_MEMO_SIZE = 64
-_DESIGNS: dict[tuple, Any] = {}
-
-
-def nominal_design(nominal, controller: str, gear, engine_speed_rpm):
-    """The strategy ``controller`` designed on the nominal plant at an operating point, through
-    :func:`throttlectl.studies.pipeline.prepare` (the design plant of ``Case.design_plant``).
-
-    Every sample at the same gear and speed gets the same design, so it is made once per process
-    and handed to :func:`~throttlectl.studies.pipeline.run_case` as a built strategy; the runs
-    are sequential within a process and ``simulate`` resets the strategy at the start of each, so
-    a reused design gives the numbers of a fresh one (tested). Keyed by the SHA-256 of the
-    nominal plant file and of the controller file, so an edited file is designed afresh.
-    """
-    from throttlectl.studies.case import Case
-    from throttlectl.studies.pipeline import prepare
-
-    key = (nominal.path, nominal.file_hash, controller, _controller_digest(controller), gear,
-           engine_speed_rpm)
-    if key not in _DESIGNS:
-        if len(_DESIGNS) >= DESIGN_MEMO_SIZE:
-            _DESIGNS.pop(next(iter(_DESIGNS)))
-        _DESIGNS[key] = prepare(Case(nominal, gear=gear, engine_speed_rpm=engine_speed_rpm,
-                                     strategy=controller, linear=True, label=controller)).strategy
-    return _DESIGNS[key]
-
-
-def _controller_digest(controller) -> str:
-    import hashlib
-
-    from throttlectl.errors import ControllerFileError
-    from throttlectl.io.bundled import resolve_bundled
-
-    try:
-        return hashlib.sha256(resolve_bundled(controller, "controllers", ControllerFileError)
-                              .read_bytes()).hexdigest()
-    except (ControllerFileError, OSError):
-        return ""  # not a file (validated by prepare, which reports it)
 
 
 def run_sample(job: SampleJob, reuse_designs: bool = True) -> list[dict]:

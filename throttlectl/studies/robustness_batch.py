@@ -5,7 +5,8 @@ operating point on the NOMINAL plant and is open loop, so the samples of a study
 the plant they drive (driveline, vehicle, gear, torque path). :func:`run_samples` runs a chunk of
 samples: every case is prepared by :func:`throttlectl.studies.pipeline.prepare` as
 :func:`throttlectl.studies.robustness.run_sample` prepares it (the varied plant simulated, the
-nominal design from :func:`~throttlectl.studies.robustness.nominal_design`), then per strategy
+nominal design from :func:`nominal_design`, kept here so that the study imports this
+module and not the reverse), then per strategy
 the cases that :func:`throttlectl.sim.plant_batch.varied_batchable` accepts are stepped
 together by :func:`throttlectl.sim.plant_batch.simulate_varied`, and each is scored as
 :func:`~throttlectl.studies.pipeline.run_case` scores it. Strategies that read the sensors
@@ -17,11 +18,53 @@ then strategy), with equal numbers (tested).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 BATCH_SAMPLES = 40
 """Samples per chunk: big enough that a batched step pays off (the per-period Python overhead is
 shared by the chunk), small enough to keep a chunk's records at some 30 MB and to give two local
 processes 25 chunks of a 1000-sample study."""
+
+
+#: Nominal designs kept per process (see :func:`nominal_design`).
+DESIGN_MEMO_SIZE = 64
+_DESIGNS: dict[tuple, Any] = {}
+
+
+def nominal_design(nominal, controller: str, gear, engine_speed_rpm):
+    """The strategy ``controller`` designed on the nominal plant at an operating point, through
+    :func:`throttlectl.studies.pipeline.prepare` (the design plant of ``Case.design_plant``).
+
+    Every sample at the same gear and speed gets the same design, so it is made once per process
+    and handed to :func:`~throttlectl.studies.pipeline.run_case` as a built strategy; the runs
+    are sequential within a process and ``simulate`` resets the strategy at the start of each, so
+    a reused design gives the numbers of a fresh one (tested). Keyed by the SHA-256 of the
+    nominal plant file and of the controller file, so an edited file is designed afresh.
+    """
+    from throttlectl.studies.case import Case
+    from throttlectl.studies.pipeline import prepare
+
+    key = (nominal.path, nominal.file_hash, controller, _controller_digest(controller), gear,
+           engine_speed_rpm)
+    if key not in _DESIGNS:
+        if len(_DESIGNS) >= DESIGN_MEMO_SIZE:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = prepare(Case(nominal, gear=gear, engine_speed_rpm=engine_speed_rpm,
+                                     strategy=controller, linear=True, label=controller)).strategy
+    return _DESIGNS[key]
+
+
+def _controller_digest(controller) -> str:
+    import hashlib
+
+    from throttlectl.errors import ControllerFileError
+    from throttlectl.io.bundled import resolve_bundled
+
+    try:
+        return hashlib.sha256(resolve_bundled(controller, "controllers", ControllerFileError)
+                              .read_bytes()).hexdigest()
+    except (ControllerFileError, OSError):
+        return ""  # not a file (validated by prepare, which reports it)
 
 
 def chunks(jobs: Sequence, size: int = BATCH_SAMPLES) -> list[tuple]:
@@ -42,7 +85,6 @@ def run_samples(jobs: Sequence) -> list[dict]:
     from throttlectl.sim.plant_batch import simulate_varied, varied_batchable
     from throttlectl.studies.case import Case
     from throttlectl.studies.pipeline import _prepare, _run_case, _scored, case_settings
-    from throttlectl.studies.robustness import nominal_design
 
     records: dict[tuple[int, str], dict] = {}
     with single_threaded_blas():
