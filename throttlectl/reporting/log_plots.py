@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from throttlectl.reporting.plots import STYLE
+from throttlectl.reporting.style import STYLE
 
 
 def log_overlay_figure(log, models: dict, events: dict | None = None, title: str = ""):

@@ -8,22 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-STYLE = {
-    "figure.dpi": 100,
-    "savefig.dpi": 110,
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-    "axes.spines.top": False,
-    "axes.spines.right": False,
-    "legend.fontsize": 8,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9,
-    # Plant, controller and manoeuvre names are the user's text, never TeX: "$\frac{a$" in a
-    # plant name reached matplotlib's mathtext parser and ended the run in a ParseSyntaxException.
-    # No label of ours uses mathtext (units are Unicode: m/s²), so it is off for every plot
-    # drawn under this style (this module's, the studies' schedule and tuning plots).
-    "text.parse_math": False,
-}
+from throttlectl.reporting.style import STYLE, series_styles
 
 
 class _Figures:
@@ -123,7 +108,6 @@ def plot_tradeoff(points: dict, path: str | Path, comfort_key: str,
         Pareto fronts drawn as lines.
     """
     from throttlectl.reporting.labels import label
-    from throttlectl.reporting.report_figures import series_styles
 
     plt = _pyplot()
     path = Path(path)

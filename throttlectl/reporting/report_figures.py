@@ -15,22 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from throttlectl.reporting.labels import label
-from throttlectl.reporting.plots import STYLE
-
-MAX_SERIES = 6
-"""Most series in one panel."""
-COLOURS = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9")
-"""Okabe-Ito colours (distinguishable with the common colour-vision deficiencies)."""
-LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
-MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
-
-
-def series_styles(n: int) -> list[dict]:
-    """``n`` matplotlib style dicts, colour and line style both distinct within each group of
-    :data:`MAX_SERIES` (the i-th series: colour i, line style i, marker i)."""
-    return [{"color": COLOURS[i % len(COLOURS)], "linestyle": LINESTYLES[i % len(LINESTYLES)],
-             "marker": MARKERS[i % len(MARKERS)]} for i in range(n)]
-
+from throttlectl.reporting.style import LINESTYLES, MAX_SERIES, STYLE, series_styles
 
 def groups(names: Sequence[str], reference: str | None = "none",
            size: int = MAX_SERIES) -> list[list[str]]:

@@ -23,7 +23,7 @@ def acceleration_bode_figure(responses: dict, title: str = ""):
     """
     from matplotlib.figure import Figure  # no pyplot: no global state, Agg canvas on save
 
-    from throttlectl.reporting.report_figures import series_styles
+    from throttlectl.reporting.style import series_styles
 
     fig = Figure(figsize=(12.0, 7.0), layout="constrained")
     axes = fig.subplots(2, 2, sharex=True)

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from throttlectl.reporting.plots import STYLE
-from throttlectl.reporting.report_figures import series_styles
+from throttlectl.reporting.style import STYLE
+from throttlectl.reporting.style import series_styles
 
 
 def most_sensitive_parameter(results) -> str | None:
