@@ -26,7 +26,8 @@ from throttlectl.strategies.mpc.config import (NOISE_KEYS, PATH_KEYS, check_desi
                                                use_fast_path)
 from throttlectl.strategies.mpc.model import quasi_static_split
 from throttlectl.strategies.observer import KalmanObserver
-from throttlectl.strategies.parameters import DesignContext, design_errors, number
+from throttlectl.strategies.design_context import DesignContext
+from throttlectl.strategies.parameters import design_errors, number
 from throttlectl.strategies.ranges import check_range
 
 AD_KEYS = ("kp_Nms_per_rad", "kd_Nms2_per_rad", "prediction_steps",

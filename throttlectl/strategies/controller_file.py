@@ -18,7 +18,7 @@ Each ``type`` names its builder in one explicit table, :data:`BUILDERS` (``"modu
 resolved on first use (:func:`builder_for`): loading a filter never imports the feedback or MPC
 modules, and nothing registers itself on import. A builder is called as
 ``builder(params, context, source) -> Strategy`` and finds the plant in
-:attr:`DesignContext.plant` (:mod:`throttlectl.strategies.parameters`). A model-based design
+:attr:`DesignContext.plant` (:mod:`throttlectl.strategies.design_context`). A model-based design
 takes the plant's torque path unless the file has a ``[design_torque_path]`` table
 (:mod:`throttlectl.strategies.design_path`, :meth:`DesignContext.torque_path`); a filter file
 with one is an error. Errors raise :class:`ControllerFileError` naming the file and the field
@@ -39,7 +39,8 @@ from throttlectl.errors import ControllerFileError, unknown_key_reason
 from throttlectl.io.bundled import bundled_dir, resolve_bundled
 from throttlectl.io.tablereader import read_toml
 from throttlectl.strategies import design_path, filters
-from throttlectl.strategies.parameters import DesignContext, check_keys, design_errors
+from throttlectl.strategies.design_context import DesignContext
+from throttlectl.strategies.parameters import check_keys, design_errors
 from throttlectl.strategies.ranges import in_range, range_reason
 
 TOP_LEVEL_KEYS = ("type", "description", "sample_time_s", "parameters", "stages",

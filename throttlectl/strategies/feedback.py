@@ -62,7 +62,8 @@ import numpy as np
 
 from throttlectl.errors import DESIGN_SOURCE, ControllerFileError
 from throttlectl.plant.torque_path import TorquePath, TorqueRequest
-from throttlectl.strategies.parameters import DesignContext, design_errors
+from throttlectl.strategies.design_context import DesignContext
+from throttlectl.strategies.parameters import design_errors
 from throttlectl.strategies.mpc.config import (MODEL_KEYS, SETTINGS_KEYS, check_design_keys,
                                                cutoff, mpc_settings, noise_model, require_plant,
                                                shaft, use_fast_path)

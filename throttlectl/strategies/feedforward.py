@@ -15,8 +15,8 @@ from typing import Any
 
 from throttlectl.errors import ControllerFileError, design_error
 from throttlectl.strategies import filters, shapers
-from throttlectl.strategies.parameters import (DesignContext, check_keys, choice, design_errors,
-                                               mode_parameter, number)
+from throttlectl.strategies.design_context import DesignContext, mode_parameter
+from throttlectl.strategies.parameters import check_keys, choice, design_errors, number
 
 
 def build_none(params: dict, context: DesignContext, source: str) -> Any:

@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import importlib.util
 
-from throttlectl.strategies.parameters import DesignContext, choice, design_errors
+from throttlectl.strategies.design_context import DesignContext
+from throttlectl.strategies.parameters import choice, design_errors
 from throttlectl.errors import ControllerFileError
 from throttlectl.strategies.mpc.config import (MODEL_KEYS, REFERENCE_KEYS, SETTINGS_KEYS,
                                                check_design_keys, cutoff, mpc_settings,

@@ -10,7 +10,8 @@ import dataclasses
 import math
 
 from throttlectl.errors import ControllerFileError
-from throttlectl.strategies.parameters import DesignContext, check_keys, choice, number
+from throttlectl.strategies.design_context import DesignContext
+from throttlectl.strategies.parameters import check_keys, choice, number
 from throttlectl.strategies.mpc.model import DEFAULT_CUTOFF_HZ, shaft_element
 from throttlectl.strategies.mpc.reference import REFERENCE_MODELS, ReferenceModel
 from throttlectl.strategies.mpc.settings import MPCSettings, SettingsError
