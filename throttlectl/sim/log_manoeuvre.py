@@ -113,7 +113,7 @@ def trace_events(log) -> dict[str, float]:
 def log_manoeuvre(path: str | Path, channel_map: str | Path | None = None):
     """The manoeuvre replaying a log's pedal (or torque request); see the module docstring."""
     from throttlectl.io.logs import read_log
-    from throttlectl.sim.manoeuvres import Manoeuvre, Phase
+    from throttlectl.sim.phases import Manoeuvre, Phase
 
     log = read_log(path, channel_map)
     kind, scale = replayed_channel(log)
