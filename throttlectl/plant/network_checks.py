@@ -6,8 +6,13 @@ names the file and the field (:class:`~throttlectl.errors.PlantFileError`).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from throttlectl.errors import PlantFileError
-from throttlectl.plant.spec import GROUND, PlantSpec
+from throttlectl.plant.spec_network import GROUND
+
+if TYPE_CHECKING:  # annotations only: plant.spec calls this module while it parses
+    from throttlectl.plant.spec import PlantSpec
 
 
 def check_consistency(spec: PlantSpec, source: str) -> None:

@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from throttlectl.errors import PlantFileError
-from throttlectl.plant.spec import GROUND, PlantSpec
 from throttlectl.io.tablereader import TableReader, check_number
 from throttlectl.plant.ranges import check_range, plausible
+from throttlectl.plant.spec_network import GROUND
+
+if TYPE_CHECKING:  # annotations only: plant.spec calls this module while it parses
+    from throttlectl.plant.spec import PlantSpec
 
 ROAD_LOAD_MODES = ("speed", "held", "constant", "none")
 TIRE_MODELS = ("fixed", "linear", "magic_formula")
