@@ -109,7 +109,7 @@ def _simulate_batch(plant, strategies, manoeuvre, settings):
     n = ref.n_states
     W_T = np.ascontiguousarray(ref._stepping.combined.T)   # (n + S + 1, S n)
     engine = ref.engine_speed_index
-    drag = _road_load(ref)
+    drag = stacked_road_load([ref], ref.road_load)
 
     n_out = n_ecu * substeps + 1
     states = np.empty((m, n_out, n))
@@ -152,19 +152,20 @@ def _simulate_batch(plant, strategies, manoeuvre, settings):
         substeps=substeps) for i, s in enumerate(strategies)]
 
 
-def _road_load(sim_plant: LinearSimPlant):
-    """``X -> M_r`` for stacked states, the arithmetic of
-    :meth:`~throttlectl.sim.stepping.LinearSimPlant.drag_torque` element by element."""
-    index = sim_plant._vehicle_index
-    if sim_plant.road_load == "none" or index is None:
+def stacked_road_load(sims: Sequence[LinearSimPlant], road_load: str):
+    """``X -> M_r`` for stacked states ``X`` (one row per case), the arithmetic of
+    :meth:`~throttlectl.sim.stepping.LinearSimPlant.drag_torque` element by element: one plant
+    per case (each its own coefficients), or one plant shared by every case (broadcast)."""
+    vehicle = sims[0]._vehicle_index
+    if road_load == "none" or vehicle is None:
         return lambda X: 0.0
-    if sim_plant.road_load == "constant":
-        value = sim_plant._constant_drag
+    if road_load == "constant":
+        value = np.array([s._constant_drag for s in sims])
         return lambda X: value
-    a, b, c = sim_plant._drag_coefficients
+    a, b, c = (np.array(v) for v in zip(*(s._drag_coefficients for s in sims)))
 
     def drag(X):
-        w = X[:, index]
+        w = X[:, vehicle]
         w2 = w * w
         return (a + b * w2 + c * w2 * w2) * np.where(w >= 0, 1.0, -1.0)
 

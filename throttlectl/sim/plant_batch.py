@@ -43,6 +43,7 @@ import numpy as np
 
 from throttlectl.errors import SimulationError
 from throttlectl.plant.driveline import Plant
+from throttlectl.sim.batch import stacked_road_load
 from throttlectl.sim.loop import (PassThrough, SimulationSettings, initial_engine_speed,
                                   run_grid, simulated_torque_path, single_threaded_blas,
                                   torque_limits)
@@ -226,9 +227,8 @@ def _simulate_varied(plants, strategies, manoeuvre, settings):
         raise SimulationError("simulate_varied: the plants have different states (one plant "
                               "file's variations only)")
     n = ref.n_states
-    vehicle = ref._vehicle_index
     W_T = np.stack([s._stepping.combined.T for s in sims])        # (m, n + S + 1, S n)
-    drag = _drag(sims, settings.road_load, vehicle)
+    drag = stacked_road_load(sims, settings.road_load)
 
     reserve = np.array([a.reserve for a in acts])
     ideal = np.array([a.ideal for a in acts])
@@ -300,21 +300,3 @@ def _filter_banks(strategies, torque0):
         idx = np.array(members)
         out.append((idx, _FilterBank(s, torque0[idx]) if isinstance(s, LinearFilter) else None))
     return out
-
-
-def _drag(sims, road_load: str, vehicle):
-    """``X -> M_r`` of each case's vehicle speed, the arithmetic of
-    :meth:`~throttlectl.sim.stepping.LinearSimPlant.drag_torque` element by element."""
-    if road_load == "none" or vehicle is None:
-        return lambda X: 0.0
-    if road_load == "constant":
-        value = np.array([s._constant_drag for s in sims])
-        return lambda X: value
-    a, b, c = (np.array(v) for v in zip(*(s._drag_coefficients for s in sims)))
-
-    def drag(X):
-        w = X[:, vehicle]
-        w2 = w * w
-        return (a + b * w2 + c * w2 * w2) * np.where(w >= 0, 1.0, -1.0)
-
-    return drag
