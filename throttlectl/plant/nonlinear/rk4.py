@@ -69,34 +69,27 @@ def _period(step_function: ca.Function, n: int, substeps: int) -> ca.Function:
                        [per(x, ue, ca.repmat(ud, 1, substeps), ca.repmat(p, 1, substeps))])
 
 
+def _output_step(step: ca.Function, n: int, internal: int, sym) -> ca.Function:
+    """One output step, ``internal`` RK4 steps folded, on symbols of type ``sym`` (SX or MX)."""
+    x, ue, ud, p = sym.sym("x", n), sym.sym("ue"), sym.sym("ud"), sym.sym("p")
+    fold = step.fold(internal)
+    return ca.Function("output_step", [x, ue, ud, p],
+                       [fold(x, ca.repmat(ue, 1, internal), ca.repmat(ud, 1, internal),
+                             ca.repmat(p, 1, internal))])
+
+
 def interpreted_period(step: ca.Function, n: int, internal: int, substeps: int) -> ca.Function:
     """The ECU period for CasADi's virtual machine: the ``internal`` steps of an output step
     inlined into one SX graph (measured 1.6x faster than a fold for 8 steps: the graph stays in
     cache), mapped over the period."""
-    x = ca.SX.sym("x", n)
-    ue = ca.SX.sym("ue")
-    ud = ca.SX.sym("ud")
-    p = ca.SX.sym("p")
-    fold = step.fold(internal)
-    one = ca.Function("output_step", [x, ue, ud, p],
-                      [fold(x, ca.repmat(ue, 1, internal), ca.repmat(ud, 1, internal),
-                            ca.repmat(p, 1, internal))])
-    return _period(one, n, substeps)
+    return _period(_output_step(step, n, internal, ca.SX), n, substeps)
 
 
 def period_function(step: ca.Function, n: int, internal: int, substeps: int) -> ca.Function:
     """The ECU period for code generation: the SX step looped (MX ``fold``), so the C has one
     step function (~250 operations per right-hand side) instead of ``internal`` copies of it
     (1.2 s to compile instead of 0.25 s, no faster)."""
-    x = ca.MX.sym("x", n)
-    ue = ca.MX.sym("ue")
-    ud = ca.MX.sym("ud")
-    p = ca.MX.sym("p")
-    fold = step.fold(internal)
-    one = ca.Function("output_step", [x, ue, ud, p],
-                      [fold(x, ca.repmat(ue, 1, internal), ca.repmat(ud, 1, internal),
-                            ca.repmat(p, 1, internal))])
-    return _period(one, n, substeps)
+    return _period(_output_step(step, n, internal, ca.MX), n, substeps)
 
 
 def outputs_chunk(outputs: ca.Function, chunk: int = OUTPUT_CHUNK) -> ca.Function:
